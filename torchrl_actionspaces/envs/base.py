@@ -1,0 +1,294 @@
+"""The batched MuJoCo base env every task subclasses.
+
+One env holds `num_envs` worlds (one MjModel, `num_envs` MjData) in one process, with
+`batch_size=[num_envs]`. Its action is joint torque (N m, shape (num_envs, 7)) held for
+one 100 Hz controller substep of `physics_steps_per_substep` physics steps.
+
+Besides the TorchRL `_step`, the env has a raw-array API (`substep`, `qpos`, `qvel`) that
+controller transforms use to run the substeps of a policy step without a TensorDict per
+substep; the reward of all substeps since the last output is summed into the next one.
+
+A task subclass provides the scene (`scene`, `tool`, `gravity`), the episode length in
+substeps, the start state (`_initial_state`), the observation, the per-substep reward
+r(state) (multiplied by the substep duration 0.01 s here) and the metric.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from torchrl_actionspaces.robot import NUM_JOINTS, TORQUE_LIMIT_NM, scene_model
+
+SUBSTEP_DT_S = 0.01
+OBS_JOINT_SCALE = 10.0
+
+
+class ArmTaskEnv(EnvBase):
+    """Batched iiwa task env taking joint torques for one 100 Hz substep.
+
+    Args:
+        num_envs: number of worlds stepped together (the batch size).
+        seed: seed of the env's random generator (start-state noise, task randomisation).
+        device: torch device of the output tensors.
+        physics_steps_per_substep: physics steps per 0.01 s substep; the physics
+            timestep is 0.01 s / this (1 as released; 5 gives 0.002 s).
+        unstable_speed_rad_s: an arm joint faster than this marks the world unstable.
+    """
+
+    scene: str
+    tool: str
+    gravity: bool
+    episode_substeps: int
+    observation_size: int
+    kinematics_each_substep: bool = False
+    batch_locked = True
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        seed: int | None = None,
+        device: str | torch.device = "cpu",
+        physics_steps_per_substep: int = 1,
+        unstable_speed_rad_s: float = 50.0,
+    ) -> None:
+        if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if not isinstance(physics_steps_per_substep, int) or physics_steps_per_substep < 1:
+            raise ValueError(
+                "physics_steps_per_substep must be a positive integer, "
+                f"got {physics_steps_per_substep!r}"
+            )
+        if not unstable_speed_rad_s > 0:
+            raise ValueError(f"unstable_speed_rad_s must be positive, got {unstable_speed_rad_s}")
+        super().__init__(device=device, batch_size=torch.Size([num_envs]))
+        self.num_envs = num_envs
+        self.physics_steps_per_substep = physics_steps_per_substep
+        self.unstable_speed_rad_s = float(unstable_speed_rad_s)
+        self.model = self._build_model(SUBSTEP_DT_S / physics_steps_per_substep)
+        self.datas = [mujoco.MjData(self.model) for _ in range(num_envs)]
+        self.torque_limit_nm = TORQUE_LIMIT_NM.copy()
+        self._qpos = np.zeros((num_envs, self.model.nq))
+        self._qvel = np.zeros((num_envs, self.model.nv))
+        self._substep_count = np.zeros(num_envs, dtype=np.int64)
+        self._reward_sum = np.zeros(num_envs)
+        self._finished = np.zeros(num_envs, dtype=bool)
+        self._unstable = np.zeros(num_envs, dtype=bool)
+        self._setup()
+        self._make_specs()
+        self.set_seed(seed)
+
+    def _build_model(self, timestep_s: float) -> mujoco.MjModel:
+        """The simulated world; tasks with a generated scene override this."""
+        return scene_model(self.scene, self.tool, gravity=self.gravity, timestep_s=timestep_s)
+
+    # --- task interface -------------------------------------------------------------
+    def _setup(self) -> None:
+        """Look up the ids the task needs (sites, joints) once the model exists."""
+
+    def _initial_state(self, index: int, data: mujoco.MjData) -> None:
+        """Write world `index`'s start state into `data` (after mj_resetData)."""
+        raise NotImplementedError
+
+    def _observation(self) -> np.ndarray:
+        """Observation of every world, (num_envs, observation_size)."""
+        raise NotImplementedError
+
+    def _substep_reward(self) -> np.ndarray:
+        """r(state) of every world after a substep, (num_envs,), per second."""
+        raise NotImplementedError
+
+    def _metric(self) -> np.ndarray:
+        """Task score of every world's current state, (num_envs,)."""
+        raise NotImplementedError
+
+    # --- raw-array API ------------------------------------------------------------------
+    @property
+    def qpos(self) -> np.ndarray:
+        """Generalised positions of every world, (num_envs, nq); the arm is [:, :7]."""
+        return self._qpos
+
+    @property
+    def qvel(self) -> np.ndarray:
+        """Generalised velocities of every world, (num_envs, nv); the arm is [:, :7]."""
+        return self._qvel
+
+    @property
+    def finished(self) -> np.ndarray:
+        """Worlds whose episode has ended (time limit or instability) since their reset."""
+        return self._finished
+
+    def substep(self, torque_nm: np.ndarray) -> None:
+        """Hold `torque_nm` (num_envs, 7), clipped to the limits, for one 0.01 s substep.
+
+        Finished worlds are not stepped. A world whose state becomes non-finite, that
+        raises MuJoCo's bad-acceleration warning (after which MuJoCo resets it to
+        qpos0) or whose arm spins faster than `unstable_speed_rad_s` is put back to its
+        previous state at rest, marked unstable and finished.
+        """
+        torque = np.clip(torque_nm, -self.torque_limit_nm, self.torque_limit_nm)
+        active = np.flatnonzero(~self._finished)
+        previous_qpos = self._qpos.copy()
+        bad_acc = np.zeros(self.num_envs, dtype=bool)
+        m = self.model
+        for i in active:
+            d = self.datas[i]
+            d.ctrl[:] = torque[i]
+            for _ in range(self.physics_steps_per_substep):
+                mujoco.mj_step(m, d)
+            self._qpos[i] = d.qpos
+            self._qvel[i] = d.qvel
+            bad_acc[i] = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
+        unstable = bad_acc | ~(np.isfinite(self._qpos).all(1) & np.isfinite(self._qvel).all(1))
+        with np.errstate(invalid="ignore"):
+            unstable |= ~(np.abs(self._qvel[:, :NUM_JOINTS]).max(1) <= self.unstable_speed_rad_s)
+        unstable &= ~self._finished
+        for i in np.flatnonzero(unstable):
+            d = self.datas[i]
+            d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 0
+            d.qpos[:] = previous_qpos[i]
+            d.qvel[:] = 0.0
+            mujoco.mj_forward(m, d)
+            self._qpos[i] = d.qpos
+            self._qvel[i] = d.qvel
+        if self.kinematics_each_substep:
+            self._refresh_kinematics(velocities=False)
+        self._substep_count[active] += 1
+        reward = self._substep_reward()
+        self._reward_sum[active] += np.where(unstable, 0.0, reward)[active] * SUBSTEP_DT_S
+        self._unstable |= unstable
+        self._finished |= unstable | (self._substep_count >= self.episode_substeps)
+
+    # --- helpers for tasks -----------------------------------------------------------
+    def _refresh_kinematics(self, velocities: bool) -> None:
+        for d in self.datas:
+            mujoco.mj_kinematics(self.model, d)
+            mujoco.mj_comPos(self.model, d)
+            if velocities:
+                mujoco.mj_comVel(self.model, d)
+
+    def site_pos(self, site_id: int) -> np.ndarray:
+        """World position (m) of a site in every world, (num_envs, 3)."""
+        return np.stack([d.site_xpos[site_id] for d in self.datas])
+
+    def site_mat(self, site_id: int) -> np.ndarray:
+        """World orientation of a site in every world, (num_envs, 3, 3)."""
+        return np.stack([d.site_xmat[site_id].reshape(3, 3) for d in self.datas])
+
+    def site_velocity(self, site_id: int) -> np.ndarray:
+        """Linear (m/s) and angular (rad/s) velocity of a site, world frame, (num_envs, 6)."""
+        out = np.empty((self.num_envs, 6))
+        res = np.empty(6)
+        for i, d in enumerate(self.datas):
+            mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, site_id, res, 0)
+            out[i, :3] = res[3:]
+            out[i, 3:] = res[:3]
+        return out
+
+    def joint_observation(self) -> np.ndarray:
+        """10 q and 10 qdot of the arm (original code's scaling), (num_envs, 14)."""
+        return OBS_JOINT_SCALE * np.concatenate(
+            [self._qpos[:, :NUM_JOINTS], self._qvel[:, :NUM_JOINTS]], axis=1
+        )
+
+    # --- TorchRL interface -----------------------------------------------------------
+    def _make_specs(self) -> None:
+        n = self.num_envs
+        f32 = torch.float32
+        self.observation_spec = Composite(
+            observation=Unbounded((n, self.observation_size), dtype=f32, device=self.device),
+            q=Unbounded((n, NUM_JOINTS), dtype=f32, device=self.device),
+            qdot=Unbounded((n, NUM_JOINTS), dtype=f32, device=self.device),
+            metric=Unbounded((n, 1), dtype=f32, device=self.device),
+            unstable=Categorical(2, (n, 1), dtype=torch.bool, device=self.device),
+            shape=(n,),
+            device=self.device,
+        )
+        limit = torch.as_tensor(self.torque_limit_nm, dtype=f32)
+        self.action_spec = Bounded(
+            low=-limit.expand(n, NUM_JOINTS),
+            high=limit.expand(n, NUM_JOINTS),
+            shape=(n, NUM_JOINTS),
+            dtype=f32,
+            device=self.device,
+        )
+        self.reward_spec = Unbounded((n, 1), dtype=f32, device=self.device)
+        self.done_spec = Composite(
+            done=Categorical(2, (n, 1), dtype=torch.bool, device=self.device),
+            terminated=Categorical(2, (n, 1), dtype=torch.bool, device=self.device),
+            truncated=Categorical(2, (n, 1), dtype=torch.bool, device=self.device),
+            shape=(n,),
+            device=self.device,
+        )
+
+    def _output(self, with_reward: bool) -> TensorDictBase:
+        self._refresh_kinematics(velocities=True)
+        n = self.num_envs
+
+        def tensor(x: np.ndarray) -> torch.Tensor:
+            return torch.as_tensor(
+                np.asarray(x, dtype=np.float32).reshape(n, -1), device=self.device
+            )
+
+        finished = torch.as_tensor(self._finished.copy(), device=self.device).view(n, 1)
+        out = {
+            "observation": tensor(self._observation()),
+            "q": tensor(self._qpos[:, :NUM_JOINTS]),
+            "qdot": tensor(self._qvel[:, :NUM_JOINTS]),
+            "metric": tensor(self._metric()),
+            "unstable": torch.as_tensor(self._unstable.copy(), device=self.device).view(n, 1),
+            "done": finished,
+            "terminated": torch.zeros_like(finished),
+            "truncated": finished.clone(),
+        }
+        if with_reward:
+            out["reward"] = tensor(self._reward_sum)
+            self._reward_sum[:] = 0.0
+        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get("action")
+        if action.shape != (self.num_envs, NUM_JOINTS):
+            raise ValueError(
+                f"torque action must have shape ({self.num_envs}, {NUM_JOINTS}), "
+                f"got {tuple(action.shape)}"
+            )
+        torque = action.detach().cpu().numpy().astype(np.float64)
+        check_finite(torque, "torque action")
+        self.substep(torque)
+        return self._output(with_reward=True)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        mask = None if tensordict is None else tensordict.get("_reset", None)
+        if mask is None:
+            indices = range(self.num_envs)
+        else:
+            indices = np.flatnonzero(mask.reshape(self.num_envs).cpu().numpy())
+        for i in indices:
+            d = self.datas[i]
+            mujoco.mj_resetData(self.model, d)
+            self._initial_state(int(i), d)
+            mujoco.mj_forward(self.model, d)
+            self._qpos[i] = d.qpos
+            self._qvel[i] = d.qvel
+        index = np.asarray(list(indices), dtype=np.int64)
+        self._substep_count[index] = 0
+        self._reward_sum[index] = 0.0
+        self._finished[index] = False
+        self._unstable[index] = False
+        return self._output(with_reward=False)
+
+    def _set_seed(self, seed: int | None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+
+def check_finite(values: np.ndarray, what: str) -> None:
+    """Raise ValueError naming the env indices whose row of `values` is not finite."""
+    bad = ~np.isfinite(values).reshape(values.shape[0], -1).all(1)
+    if bad.any():
+        raise ValueError(f"non-finite {what} for env index(es) {np.flatnonzero(bad).tolist()}")
