@@ -46,6 +46,8 @@ class ArmTaskEnv(EnvBase):
     episode_substeps: int
     observation_size: int
     kinematics_each_substep: bool = False
+    # impedance action scales of the task: position (m), rotation (rad), position frame
+    impedance_scales: tuple[float, float, str] = (0.9, 0.3, "world")
     batch_locked = True
 
     def __init__(

@@ -1,0 +1,292 @@
+"""What the four controllers share: the robot model, the substep loop, the action spec.
+
+A controller is a TorchRL `Transform` placed closest to the base env. One policy
+action at time t_k becomes a setpoint, computed once from the action and the state at
+t_k; then, for each of the `substeps` 100 Hz substeps, a torque recomputed from the
+current state (closed loop, zero-order hold on the setpoint):
+
+    setpoint = setpoint(action, state(t_k))
+    for each substep: u = clip(control(setpoint, state), -torque_limit, torque_limit)
+
+The controller owns an MjModel of the arm and tool only (no scene, no contacts, the
+task's gravity flag), from which it computes H(q), C(q, qdot) + G(q), G(q), the tool-site
+Jacobian J and pose: it is a pure function of state and setpoint, and `mass_scale`
+makes the controller's model differ from the simulated robot.
+
+The substeps run on the base env's raw arrays (`ArmTaskEnv.substep`): the inverse
+transform runs the first `substeps - 1` and hands the base env the torque of the last,
+so a policy step costs one TensorDict round trip.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Bounded, Composite, TensorSpec
+from torchrl.envs import Transform
+
+from torchrl_actionspaces.envs.base import SUBSTEP_DT_S, ArmTaskEnv, check_finite
+from torchrl_actionspaces.robot import (
+    NUM_JOINTS,
+    TOOL_SITES,
+    TORQUE_LIMIT_NM,
+    robot_model,
+    subtree_mass,
+)
+
+
+@dataclass
+class RobotState:
+    """Measured state and the model quantities computed from it, batched over envs.
+
+    q (rad), qdot (rad/s): (N, 7). H: mass matrix (N, 7, 7), kg m^2. bias: C + G (N, 7),
+    N m. gravity: G (N, 7), N m. J: tool-site Jacobian (N, 6, 7), rows (linear, angular).
+    x: tool-site position (N, 3), m. R: tool-site orientation (N, 3, 3).
+    """
+
+    q: np.ndarray
+    qdot: np.ndarray
+    H: np.ndarray | None = None
+    bias: np.ndarray | None = None
+    gravity: np.ndarray | None = None
+    J: np.ndarray | None = None
+    x: np.ndarray | None = None
+    R: np.ndarray | None = None
+
+
+class ControllerTransform(Transform):
+    """Base class: turns a policy action into joint torques over `substeps` substeps.
+
+    Args:
+        action_dim: numbers in one action.
+        bound: the action spec is the box [-bound, bound] (policy units); a scalar or
+            one value per action dimension.
+        needs: the model quantities `control` uses: any of "mass_matrix", "bias",
+            "gravity", "jacobian" (the last also gives the tool-site pose).
+        mass_scale: multiplies link and tool masses and inertias of the controller's
+            own model (1.0: the simulated robot).
+        substeps: 100 Hz substeps per policy action (10: a 10 Hz policy).
+    """
+
+    def __init__(
+        self,
+        *,
+        action_dim: int,
+        bound: float | np.ndarray,
+        needs: frozenset[str],
+        mass_scale: float = 1.0,
+        substeps: int = 10,
+    ) -> None:
+        super().__init__(in_keys_inv=["action"], out_keys_inv=["action"])
+        self.action_dim = action_dim
+        self.needs = frozenset(needs)
+        if not isinstance(substeps, int) or substeps < 1:
+            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+        if not mass_scale > 0:
+            raise ValueError(f"mass_scale must be positive, got {mass_scale}")
+        bound = np.broadcast_to(np.asarray(bound, dtype=np.float64), (self.action_dim,))
+        if not (np.isfinite(bound).all() and (bound > 0).all()):
+            raise ValueError(f"bound must be positive and finite, got {bound}")
+        self.bound = bound.copy()
+        self.mass_scale = float(mass_scale)
+        self.substeps = substeps
+        self.model: mujoco.MjModel | None = None
+
+    # --- what each controller defines ------------------------------------------------
+    def setpoint(self, action: np.ndarray, state: RobotState) -> tuple[np.ndarray, ...]:
+        """Setpoint held over the substeps, from the action and the state at t_k."""
+        raise NotImplementedError
+
+    def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
+        """Joint torque (N m, (N, 7)) from the held setpoint and the current state."""
+        raise NotImplementedError
+
+    def configure_for_task(self, env: ArmTaskEnv) -> None:
+        """Take task-dependent defaults (scales, frames) from the base env."""
+
+    def on_bind(self) -> None:
+        """Derive model-dependent quantities (gains from subtree masses) after `bind`."""
+
+    # --- the robot model -------------------------------------------------------------
+    def bind(
+        self,
+        tool: str,
+        *,
+        gravity: bool,
+        num_envs: int,
+        timestep_s: float = SUBSTEP_DT_S,
+    ) -> None:
+        """Build the controller's own arm + tool model for `num_envs` worlds.
+
+        `timestep_s` is the physics step the inverse dynamics inverts.
+        """
+        self.model = robot_model(
+            tool, gravity=gravity, timestep_s=timestep_s, mass_scale=self.mass_scale
+        )
+        self.datas = [mujoco.MjData(self.model) for _ in range(num_envs)]
+        self.num_envs = num_envs
+        self.gravity_on = bool(gravity)
+        self.site_id = self.model.site(TOOL_SITES[tool]).id
+        self.subtree_mass = subtree_mass(self.model)
+        self.damping = self.model.dof_damping.copy()
+        self.timestep_s = timestep_s
+        self.torque_limit_nm = TORQUE_LIMIT_NM.copy()
+        self.on_bind()
+
+    def robot_state(self, q: np.ndarray, qdot: np.ndarray) -> RobotState:
+        """Model quantities at (q, qdot) for every env, as `needs` asks."""
+        n = q.shape[0]
+        state = RobotState(q=q.copy(), qdot=qdot.copy())
+        m = self.model
+        needs = self.needs
+        if "mass_matrix" in needs:
+            state.H = np.empty((n, NUM_JOINTS, NUM_JOINTS))
+        if "bias" in needs:
+            state.bias = np.empty((n, NUM_JOINTS))
+        if "gravity" in needs:
+            state.gravity = np.zeros((n, NUM_JOINTS))
+        if "jacobian" in needs:
+            state.J = np.empty((n, 6, NUM_JOINTS))
+            state.x = np.empty((n, 3))
+            state.R = np.empty((n, 3, 3))
+        for i in range(n):
+            d = self.datas[i]
+            d.qpos[:] = q[i]
+            d.qvel[:] = qdot[i]
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            if state.H is not None:
+                mujoco.mj_makeM(m, d)
+                mujoco.mj_fullM(m, d, state.H[i])
+            if state.bias is not None:
+                mujoco.mj_comVel(m, d)
+                mujoco.mj_rne(m, d, 0, state.bias[i])
+            if state.gravity is not None and self.gravity_on:
+                d.qvel[:] = 0.0
+                mujoco.mj_comVel(m, d)
+                mujoco.mj_rne(m, d, 0, state.gravity[i])
+            if state.J is not None:
+                mujoco.mj_jacSite(m, d, state.J[i, :3], state.J[i, 3:], self.site_id)
+                state.x[i] = d.site_xpos[self.site_id]
+                state.R[i] = d.site_xmat[self.site_id].reshape(3, 3)
+        return state
+
+    def inverse_dynamics(self, state: RobotState, qdd: np.ndarray) -> np.ndarray:
+        """ID(qdd) = (H + dt D) qdd + C + G + D qdot: the torque that produces joint
+        acceleration qdd over the next Euler step, whose joint damping D is implicit."""
+        H_discrete = state.H + self.timestep_s * np.diag(self.damping)
+        return np.einsum("nij,nj->ni", H_discrete, qdd) + state.bias + self.damping * state.qdot
+
+    def torque(
+        self, setpoint: tuple[np.ndarray, ...], q: np.ndarray, qdot: np.ndarray
+    ) -> np.ndarray:
+        """Clipped joint torque (N m) at (q, qdot) for the held setpoint."""
+        u = self.control(setpoint, self.robot_state(q, qdot))
+        return np.clip(u, -self.torque_limit_nm, self.torque_limit_nm)
+
+    def setpoint_from(self, action: np.ndarray, q: np.ndarray, qdot: np.ndarray):
+        """Setpoint from a policy action (N, action_dim) and the state (q, qdot) at t_k."""
+        action = np.asarray(action, dtype=np.float64)
+        expected = (q.shape[0], self.action_dim)
+        if action.shape != expected:
+            raise ValueError(
+                f"{type(self).__name__} action must have shape {expected}, "
+                f"got {tuple(action.shape)}"
+            )
+        check_finite(action, f"{type(self).__name__} action")
+        return self.setpoint(action, self.robot_state(q, qdot))
+
+    # --- TorchRL plumbing -------------------------------------------------------------
+    def _base_env(self) -> ArmTaskEnv:
+        env = self.container
+        base = getattr(env, "base_env", None)
+        if not isinstance(base, ArmTaskEnv):
+            raise TypeError(f"{type(self).__name__} needs an ArmTaskEnv as its base env")
+        if self.model is None or self.num_envs != base.num_envs:
+            self.configure_for_task(base)
+            self.bind(
+                base.tool,
+                gravity=base.gravity,
+                num_envs=base.num_envs,
+                timestep_s=base.model.opt.timestep,
+            )
+        return base
+
+    def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
+        base = self._base_env()
+        action = tensordict.get("action").detach().cpu().numpy()
+        setpoint = self.setpoint_from(action, base.qpos[:, :NUM_JOINTS], base.qvel[:, :NUM_JOINTS])
+        for _ in range(self.substeps - 1):
+            base.substep(
+                self.torque(setpoint, base.qpos[:, :NUM_JOINTS], base.qvel[:, :NUM_JOINTS])
+            )
+        torque = self.torque(setpoint, base.qpos[:, :NUM_JOINTS], base.qvel[:, :NUM_JOINTS])
+        tensordict.set("action", torch.as_tensor(torque, dtype=torch.float32, device=base.device))
+        return tensordict
+
+    def transform_action_spec(self, action_spec: TensorSpec) -> TensorSpec:
+        if isinstance(action_spec, Composite):
+            action_spec = action_spec.clone()
+            action_spec["action"] = self.transform_action_spec(action_spec["action"])
+            return action_spec
+        shape = (*action_spec.shape[:-1], self.action_dim)
+        high = torch.as_tensor(self.bound, dtype=torch.float32).expand(shape)
+        return Bounded(
+            low=-high.clone(),
+            high=high.clone(),
+            shape=shape,
+            dtype=torch.float32,
+            device=action_spec.device,
+        )
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        raise RuntimeError(f"{type(self).__name__} only works inside a TransformedEnv")
+
+
+class JointSetpointController(ControllerTransform):
+    """Shared by joint PD and inverse dynamics: a joint position (and velocity) setpoint.
+
+        q_des = q(t_k) + s a[0:7],   qd_des = 0, or s_v a[7:14] with velocity setpoints
+
+    Args:
+        scale_rad: s, joint setpoint change per unit action (rad).
+        bound: action bound (policy units), one value or one per action number.
+        velocity_setpoints: the action also carries qd_des (14 numbers instead of 7).
+        velocity_scale_rad_s: s_v, qd_des per unit action (rad/s); default s per 1 s.
+    """
+
+    def __init__(
+        self,
+        *,
+        scale_rad: float,
+        bound: float | np.ndarray,
+        velocity_setpoints: bool,
+        velocity_scale_rad_s: float | None,
+        needs: frozenset[str],
+        mass_scale: float,
+        substeps: int,
+    ) -> None:
+        dim = NUM_JOINTS * (2 if velocity_setpoints else 1)
+        bound = np.asarray(bound, dtype=np.float64)
+        if bound.shape == (NUM_JOINTS,) and velocity_setpoints:
+            bound = np.tile(bound, 2)
+        super().__init__(
+            action_dim=dim, bound=bound, needs=needs, mass_scale=mass_scale, substeps=substeps
+        )
+        self.scale_rad = float(scale_rad)
+        self.velocity_setpoints = velocity_setpoints
+        self.velocity_scale_rad_s = (
+            self.scale_rad if velocity_scale_rad_s is None else float(velocity_scale_rad_s)
+        )
+
+    def setpoint(self, action: np.ndarray, state: RobotState) -> tuple[np.ndarray, ...]:
+        q_des = state.q + self.scale_rad * action[:, :NUM_JOINTS]
+        if self.velocity_setpoints:
+            qd_des = self.velocity_scale_rad_s * action[:, NUM_JOINTS:]
+        else:
+            qd_des = np.zeros_like(q_des)
+        return q_des, qd_des

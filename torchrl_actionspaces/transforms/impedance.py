@@ -1,0 +1,125 @@
+"""Task-space impedance control (paper eq. 6), realised through inverse dynamics.
+
+Setpoint at t_k, for the tool site (peg_tip or hammer_face) at pose (x, R):
+
+    x_des = x(t_k) + s_p a[0:3]          (world frame; peg insertion: R(t_k) s_p a[0:3])
+    R_des = Exp(s_r a[3:6]) R(t_k)
+    xd_des = 0                           (or (s_p a[6:9], s_r a[9:12]) per second)
+
+At each substep, with e = (x_des - x, rotvec(R_des R^T)) in the world frame (rotation
+angle in [0, pi]) and J the 6 x 7 site Jacobian (linear rows first):
+
+    xdd* = K e + B (xd_des - J qdot)
+    qdd* = J+ xdd* - (I - J# J) B_null qdot
+    u = ID(qdd*) = (H + dt D) qdd* + C + G + D qdot
+
+J+ = J^T (J J^T + 1e-6 I)^-1 (damped), J# the undamped pseudoinverse for the null-space
+projector, Jdot qdot omitted (paper). K = diag(2, 2, 2, 6, 6, 6) s^-2, B = 2 sqrt(K) s^-1
+(critical damping), B_null = 1.0 s^-1. Scales: s_p = 0.3 m, s_r = 0.1 rad for peg
+insertion; s_p = 0.9 m, s_r = 0.3 rad for hammering and pushing (the task sets them).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from torchrl_actionspaces.envs.base import ArmTaskEnv
+from torchrl_actionspaces.robot import NUM_JOINTS
+from torchrl_actionspaces.rotations import mat_to_rotvec, rotvec_to_mat
+from torchrl_actionspaces.transforms.base import ControllerTransform, RobotState
+
+FRAMES = ("world", "tool")
+
+
+class ImpedanceController(ControllerTransform):
+    """Policy action -> tool-site pose delta, tracked by a critically damped impedance.
+
+    Args:
+        position_scale_m: s_p, position setpoint change per unit action (m); default the
+            task's (0.3 peg insertion, 0.9 otherwise).
+        rotation_scale_rad: s_r, rotation setpoint change per unit action (rad); default
+            the task's (0.1 peg insertion, 0.3 otherwise).
+        position_frame: "world" or "tool" (the site frame at t_k); default the task's.
+        bound: action bound, policy units (PPO default 1; SAC (1.67 x3, 0.6 x3)).
+        stiffness: K diagonal (s^-2), 6 numbers. damping: B diagonal (s^-1), default
+            2 sqrt(K). null_damping_s: B_null (s^-1). pinv_damping: J+ damping.
+        velocity_setpoints: the action also carries xd_des (12 numbers instead of 6).
+    """
+
+    def __init__(
+        self,
+        *,
+        position_scale_m: float | None = None,
+        rotation_scale_rad: float | None = None,
+        position_frame: str | None = None,
+        bound: float | np.ndarray = 1.0,
+        stiffness: np.ndarray = (2.0, 2.0, 2.0, 6.0, 6.0, 6.0),
+        damping: np.ndarray | None = None,
+        null_damping_s: float = 1.0,
+        pinv_damping: float = 1e-6,
+        velocity_setpoints: bool = False,
+        mass_scale: float = 1.0,
+        substeps: int = 10,
+    ) -> None:
+        super().__init__(
+            action_dim=12 if velocity_setpoints else 6,
+            bound=bound,
+            needs=frozenset({"mass_matrix", "bias", "jacobian"}),
+            mass_scale=mass_scale,
+            substeps=substeps,
+        )
+        if position_frame is not None and position_frame not in FRAMES:
+            raise ValueError(f"position_frame must be one of {FRAMES}, got {position_frame!r}")
+        self._scales = (position_scale_m, rotation_scale_rad, position_frame)
+        self.position_scale_m = 0.9 if position_scale_m is None else float(position_scale_m)
+        self.rotation_scale_rad = 0.3 if rotation_scale_rad is None else float(rotation_scale_rad)
+        self.position_frame = "world" if position_frame is None else position_frame
+        self.stiffness = np.broadcast_to(np.asarray(stiffness, dtype=float), (6,)).copy()
+        self.damping_gain = (
+            2 * np.sqrt(self.stiffness)
+            if damping is None
+            else np.broadcast_to(np.asarray(damping, dtype=float), (6,)).copy()
+        )
+        self.null_damping_s = float(null_damping_s)
+        self.pinv_damping = float(pinv_damping)
+        self.velocity_setpoints = velocity_setpoints
+
+    def configure_for_task(self, env: ArmTaskEnv) -> None:
+        position, rotation, frame = self._scales
+        task_position, task_rotation, task_frame = env.impedance_scales
+        self.position_scale_m = task_position if position is None else position
+        self.rotation_scale_rad = task_rotation if rotation is None else rotation
+        self.position_frame = task_frame if frame is None else frame
+
+    def setpoint(self, action: np.ndarray, state: RobotState) -> tuple[np.ndarray, ...]:
+        delta = self.position_scale_m * action[:, 0:3]
+        if self.position_frame == "tool":
+            delta = np.einsum("nij,nj->ni", state.R, delta)
+        x_des = state.x + delta
+        R_des = rotvec_to_mat(self.rotation_scale_rad * action[:, 3:6]) @ state.R
+        if self.velocity_setpoints:
+            xd_des = np.concatenate(
+                [self.position_scale_m * action[:, 6:9], self.rotation_scale_rad * action[:, 9:12]],
+                axis=1,
+            )
+        else:
+            xd_des = np.zeros((action.shape[0], 6))
+        return x_des, R_des, xd_des
+
+    def task_error(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
+        """e = (x_des - x, rotvec(R_des R^T)), world frame, (N, 6)."""
+        x_des, R_des, _ = setpoint
+        rotation = mat_to_rotvec(R_des @ np.swapaxes(state.R, 1, 2))
+        return np.concatenate([x_des - state.x, rotation], axis=1)
+
+    def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
+        J = state.J
+        xd = np.einsum("nij,nj->ni", J, state.qdot)
+        xdd = self.stiffness * self.task_error(setpoint, state) + self.damping_gain * (
+            setpoint[2] - xd
+        )
+        JJt = J @ np.swapaxes(J, 1, 2) + self.pinv_damping * np.eye(6)
+        qdd_task = np.einsum("nji,nj->ni", J, np.linalg.solve(JJt, xdd[..., None])[..., 0])
+        null = np.eye(NUM_JOINTS) - np.linalg.pinv(J) @ J
+        qdd_null = -self.null_damping_s * np.einsum("nij,nj->ni", null, state.qdot)
+        return self.inverse_dynamics(state, qdd_task + qdd_null)

@@ -1,0 +1,63 @@
+"""Inverse-dynamics (computed-torque) PD control (paper eq. 5).
+
+    q_des = q(t_k) + s a[0:7],   qd_des = 0  (or s_v a[7:14] with velocity setpoints)
+    qdd* = Kp (q_des - q) + Kd (qd_des - qdot)
+    u = ID(qdd*) = (H + dt D) qdd* + C + G + D qdot
+
+ID inverts MuJoCo's Euler step, which treats the joint damping D implicitly, so the
+commanded acceleration is reached exactly and every joint follows the same decoupled
+second-order response (the continuous-time H qdd + C + G + D qdot gives joint 7 only 27%
+of it). Kp = 1.1 s^-2 and Kd = 2 sqrt(Kp) = 2.098 s^-1 (critical damping); s = 2.0 rad
+per unit action.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from torchrl_actionspaces.robot import JOINT_LIMIT_RAD
+from torchrl_actionspaces.transforms.base import JointSetpointController, RobotState
+
+
+class InverseDynamicsController(JointSetpointController):
+    """Policy action -> joint position delta, tracked with a decoupled linear response.
+
+    Args:
+        scale_rad: joint setpoint change per unit action (rad).
+        bound: action bound, policy units (PPO default: the joint half-range in rad;
+            SAC: 3 x half-range with scale 1.0 rad and Kp 1.0).
+        kp: stiffness (s^-2). kd: damping (s^-1), default 2 sqrt(kp).
+        velocity_setpoints: the action also carries qd_des = velocity_scale_rad_s a[7:].
+        velocity_scale_rad_s: qd_des per unit action (rad/s); default scale_rad / 1 s.
+    """
+
+    def __init__(
+        self,
+        *,
+        scale_rad: float = 2.0,
+        bound: float | np.ndarray | None = None,
+        kp: float = 1.1,
+        kd: float | None = None,
+        velocity_setpoints: bool = False,
+        velocity_scale_rad_s: float | None = None,
+        mass_scale: float = 1.0,
+        substeps: int = 10,
+    ) -> None:
+        super().__init__(
+            scale_rad=scale_rad,
+            bound=JOINT_LIMIT_RAD if bound is None else bound,
+            velocity_setpoints=velocity_setpoints,
+            velocity_scale_rad_s=velocity_scale_rad_s,
+            needs=frozenset({"mass_matrix", "bias"}),
+            mass_scale=mass_scale,
+            substeps=substeps,
+        )
+        if not kp > 0:
+            raise ValueError(f"kp must be positive, got {kp}")
+        self.kp = float(kp)
+        self.kd = 2 * np.sqrt(self.kp) if kd is None else float(kd)
+
+    def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
+        q_des, qd_des = setpoint
+        qdd = self.kp * (q_des - state.q) + self.kd * (qd_des - state.qdot)
+        return self.inverse_dynamics(state, qdd)

@@ -1,0 +1,74 @@
+"""Joint-space PD control (paper eqs. 3-4).
+
+    q_des = q(t_k) + s a[0:7],   qd_des = 0  (or s_v a[7:14] with velocity setpoints)
+    u = Kp (q_des - q) + Kd (qd_des - qdot) + G(q)
+
+Gains from the subtree masses m_s (kg): Kp = 0.27 m_s N m/rad (7.18, 5.63, 3.92, 2.97,
+2.03, 1.08, 0.59), Kd = min(dt Kp, 2 sqrt(m_s Kp)) N m s/rad with dt = 0.01 s (paper
+eq. 4). s = 0.4 rad per unit action. G(q) only where the task has gravity.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from torchrl_actionspaces.robot import JOINT_LIMIT_RAD, NUM_JOINTS
+from torchrl_actionspaces.transforms.base import JointSetpointController, RobotState
+
+KP_PER_KG = 0.27
+KD_DT_S = 0.01
+
+
+class JointPDController(JointSetpointController):
+    """Policy action -> joint position delta, tracked by a PD law.
+
+    Args:
+        scale_rad: joint setpoint change per unit action (rad).
+        bound: action bound, policy units (PPO default: joint half-range / 0.4; SAC:
+            0.2 x joint half-range).
+        kp: stiffness per joint (N m/rad); default 0.27 m_s.
+        kd: damping per joint (N m s/rad); default min(0.01 s Kp, 2 sqrt(m_s Kp)).
+        velocity_setpoints: the action also carries qd_des = velocity_scale_rad_s a[7:].
+        velocity_scale_rad_s: qd_des per unit action (rad/s); default scale_rad / 1 s.
+        gravity_compensation: add G(q) where the task has gravity.
+    """
+
+    def __init__(
+        self,
+        *,
+        scale_rad: float = 0.4,
+        bound: float | np.ndarray | None = None,
+        kp: np.ndarray | None = None,
+        kd: np.ndarray | None = None,
+        velocity_setpoints: bool = False,
+        velocity_scale_rad_s: float | None = None,
+        gravity_compensation: bool = True,
+        mass_scale: float = 1.0,
+        substeps: int = 10,
+    ) -> None:
+        super().__init__(
+            scale_rad=scale_rad,
+            bound=JOINT_LIMIT_RAD / scale_rad if bound is None else bound,
+            velocity_setpoints=velocity_setpoints,
+            velocity_scale_rad_s=velocity_scale_rad_s,
+            needs=frozenset({"gravity"} if gravity_compensation else ()),
+            mass_scale=mass_scale,
+            substeps=substeps,
+        )
+        self.gravity_compensation = gravity_compensation
+        self._kp = None if kp is None else np.broadcast_to(kp, (NUM_JOINTS,)).astype(float)
+        self._kd = None if kd is None else np.broadcast_to(kd, (NUM_JOINTS,)).astype(float)
+
+    def on_bind(self) -> None:
+        m_s = self.subtree_mass
+        self.kp = KP_PER_KG * m_s if self._kp is None else self._kp
+        self.kd = (
+            np.minimum(KD_DT_S * self.kp, 2 * np.sqrt(m_s * self.kp))
+            if self._kd is None
+            else self._kd
+        )
+
+    def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
+        q_des, qd_des = setpoint
+        u = self.kp * (q_des - state.q) + self.kd * (qd_des - state.qdot)
+        return u + state.gravity if self.gravity_compensation else u
