@@ -1,6 +1,6 @@
 """A short rollout of the hammering env with random joint torques; prints the metric.
 
-    python -m torchrl_actionspaces.demo
+python -m torchrl_actionspaces.demo
 """
 
 from __future__ import annotations

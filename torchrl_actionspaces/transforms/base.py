@@ -201,19 +201,28 @@ class ControllerTransform(Transform):
         return self.setpoint(action, self.robot_state(q, qdot))
 
     # --- TorchRL plumbing -------------------------------------------------------------
+    def set_container(self, container) -> None:
+        super().set_container(container)
+        base = getattr(container, "base_env", None)
+        if isinstance(base, ArmTaskEnv):
+            self._bind_to(base)
+
+    def _bind_to(self, base: ArmTaskEnv) -> None:
+        self.configure_for_task(base)
+        self.bind(
+            base.tool,
+            gravity=base.gravity,
+            num_envs=base.num_envs,
+            timestep_s=base.model.opt.timestep,
+        )
+        self._bound_env = base
+
     def _base_env(self) -> ArmTaskEnv:
-        env = self.container
-        base = getattr(env, "base_env", None)
+        base = getattr(self.container, "base_env", None)
         if not isinstance(base, ArmTaskEnv):
             raise TypeError(f"{type(self).__name__} needs an ArmTaskEnv as its base env")
-        if self.model is None or self.num_envs != base.num_envs:
-            self.configure_for_task(base)
-            self.bind(
-                base.tool,
-                gravity=base.gravity,
-                num_envs=base.num_envs,
-                timestep_s=base.model.opt.timestep,
-            )
+        if getattr(self, "_bound_env", None) is not base:
+            self._bind_to(base)
         return base
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:

@@ -1,0 +1,297 @@
+"""Physics of the four controllers (SPEC section 5), each driving a free-space plant.
+
+The plant is the arm + tool alone (conftest.FreeSpacePlant), stepped with MuJoCo's Euler
+integrator at 0.01 s, the same as the task envs.
+"""
+
+import mujoco
+import numpy as np
+import pytest
+from plant import FreeSpacePlant, drive
+
+from torchrl_actionspaces.rotations import mat_to_rotvec, rotvec_to_mat
+from torchrl_actionspaces.transforms import (
+    ImpedanceController,
+    InverseDynamicsController,
+    JointPDController,
+    TorqueController,
+)
+
+# A pose away from singularities and joint limits.
+Q_NOMINAL = np.array([0.0, 0.6, 0.0, -1.5, 0.0, 0.8, 0.0])
+PUSH_START = np.array([-0.3964, 0.9037, 0.2983, -1.3277, 0.3214, 1.0627, -0.3716])
+DT = 0.01
+
+
+def bound(ctrl, tool="peg", gravity=False):
+    ctrl.bind(tool, gravity=gravity, num_envs=1)
+    return ctrl
+
+
+def measured_acceleration(plant: FreeSpacePlant, torque: np.ndarray) -> np.ndarray:
+    qdot = plant.qdot[0]
+    plant.step(torque)
+    return (plant.qdot[0] - qdot) / DT
+
+
+# --- inverse dynamics ------------------------------------------------------------------
+def test_inverse_dynamics_reaches_commanded_acceleration_exactly():
+    """With an exact model, the joint acceleration over a substep equals
+    Kp (q_des - q) - Kd qdot to 1e-8 relative, in every joint (gravity on, moving arm)."""
+    rng = np.random.default_rng(0)
+    ctrl = bound(InverseDynamicsController(), gravity=True)
+    for _ in range(5):
+        plant = FreeSpacePlant(
+            "peg", True, Q_NOMINAL + rng.uniform(-0.3, 0.3, 7), rng.uniform(-0.5, 0.5, 7)
+        )
+        action = rng.uniform(-0.2, 0.2, (1, 7))
+        setpoint = ctrl.setpoint_from(action, plant.q, plant.qdot)
+        commanded = ctrl.kp * (setpoint[0] - plant.q) - ctrl.kd * plant.qdot
+        measured = measured_acceleration(plant, ctrl.torque(setpoint, plant.q, plant.qdot))
+        np.testing.assert_allclose(measured, commanded[0], rtol=1e-8, atol=1e-8)
+
+
+def test_inverse_dynamics_with_mismatched_model_is_measurably_inexact():
+    """Gravity off, a controller model 20% heavier than the robot: the arm overshoots the
+    commanded acceleration by 10-20% (20% less the unscaled dt D part of ID). With gravity
+    on, the 20% gravity error dominates and the miss is larger than the command."""
+    ctrl = bound(InverseDynamicsController(mass_scale=1.2), gravity=False)
+    plant = FreeSpacePlant("peg", False, Q_NOMINAL)
+    setpoint = ctrl.setpoint_from(np.full((1, 7), 0.1), plant.q, plant.qdot)
+    commanded = (ctrl.kp * (setpoint[0] - plant.q))[0]
+    measured = measured_acceleration(plant, ctrl.torque(setpoint, plant.q, plant.qdot))
+    relative = np.linalg.norm(measured - commanded) / np.linalg.norm(commanded)
+    assert 0.1 < relative < 0.2
+    ctrl = bound(InverseDynamicsController(mass_scale=1.2), gravity=True)
+    plant = FreeSpacePlant("peg", True, Q_NOMINAL)
+    measured = measured_acceleration(plant, ctrl.torque(setpoint, plant.q, plant.qdot))
+    assert np.linalg.norm(measured - commanded) > np.linalg.norm(commanded)
+
+
+def test_continuous_time_inverse_would_be_inexact_under_euler():
+    """Why ID uses H + dt D: the continuous-time torque H qdd + C + G + D qdot gives
+    joint 7 (inertia below dt D) only about 27% of the commanded acceleration."""
+    ctrl = bound(InverseDynamicsController())
+    plant = FreeSpacePlant("peg", False, Q_NOMINAL)
+    state = ctrl.robot_state(plant.q, plant.qdot)
+    qdd = np.full((1, 7), 1.0)
+    continuous = np.einsum("nij,nj->ni", state.H, qdd) + state.bias
+    measured = measured_acceleration(plant, continuous)
+    assert measured[6] == pytest.approx(0.27, abs=0.05)
+
+
+# --- gravity compensation ----------------------------------------------------------
+@pytest.mark.parametrize("make", [TorqueController, JointPDController])
+def test_gravity_compensation_holds_the_arm(make):
+    """Gravity on, zero action, policy steps of 10 substeps: the arm drifts < 1e-6 rad in
+    2 s with compensation; without it, it falls by more than 0.1 rad."""
+    held = drive(
+        bound(make(), gravity=True),
+        FreeSpacePlant("peg", True, PUSH_START),
+        np.zeros(7),
+        2.0,
+        resample_every=10,
+    )
+    assert np.abs(held["q"] - PUSH_START).max() < 1e-6
+    fallen = drive(
+        bound(make(gravity_compensation=False), gravity=True),
+        FreeSpacePlant("peg", True, PUSH_START),
+        np.zeros(7),
+        2.0,
+        resample_every=10,
+    )
+    assert np.abs(fallen["q"] - PUSH_START).max() > 0.1
+
+
+# --- convergence and decoupling ---------------------------------------------------
+def step_response(ctrl, seconds):
+    """Normalised error (q_des - q) / step for a 0.05 rad step in every joint, (T, 7)."""
+    bound(ctrl)
+    result = drive(
+        ctrl, FreeSpacePlant("peg", False, Q_NOMINAL), np.full(7, 0.05 / ctrl.scale_rad), seconds
+    )
+    return (Q_NOMINAL + 0.05 - result["q"]) / 0.05, result["qdot"]
+
+
+def test_inverse_dynamics_converges_decoupled_and_critically_damped():
+    """Every joint follows the same response, the discrete-time solution of
+    e'' = -Kp e - Kd e' under semi-implicit Euler (to 1e-8), within 1% of the continuous
+    critically damped (1 + w t) exp(-w t), w = sqrt(Kp); after 10 s the error is < 0.1%."""
+    ctrl = InverseDynamicsController()
+    err, qdot = step_response(ctrl, 10.0)
+    e, v, expected = 1.0, 0.0, []
+    for _ in range(len(err)):
+        v += DT * (-ctrl.kp * e - ctrl.kd * v)
+        e += DT * v
+        expected.append(e)
+    np.testing.assert_allclose(err, np.repeat(np.array(expected)[:, None], 7, 1), atol=1e-8)
+    t = DT * np.arange(1, len(err) + 1)
+    w = np.sqrt(ctrl.kp)
+    np.testing.assert_allclose(err[:, 0], (1 + w * t) * np.exp(-w * t), atol=0.01)
+    assert np.abs(err[-1]).max() < 1e-3 and np.abs(qdot[-1]).max() < 1e-4
+
+
+def test_joint_pd_converges_but_is_coupled():
+    """Joint PD reaches a held setpoint (error < 10% of the step after 30 s, at rest), but
+    its joints respond differently: after 1 s the normalised errors differ by > 0.3."""
+    err, qdot = step_response(JointPDController(), 30.0)
+    assert np.abs(err[-1]).max() < 0.1 and np.abs(qdot[-1]).max() < 0.01
+    assert np.abs(err[-1]).max() < np.abs(err[999]).max()
+    assert np.ptp(err[99]) > 0.3
+
+
+def test_joint_pd_gains_follow_the_paper():
+    """Kp = 0.27 m_s = (7.18, 5.63, 3.92, 2.97, 2.03, 1.08, 0.59) N m/rad;
+    Kd = min(dt Kp, 2 sqrt(m_s Kp))."""
+    ctrl = bound(JointPDController())
+    np.testing.assert_allclose(ctrl.kp, [7.18, 5.63, 3.92, 2.97, 2.03, 1.08, 0.59], atol=0.01)
+    m_s = ctrl.subtree_mass
+    np.testing.assert_allclose(ctrl.kd, np.minimum(0.01 * ctrl.kp, 2 * np.sqrt(m_s * ctrl.kp)))
+
+
+# --- impedance ------------------------------------------------------------------------
+def impedance_run(action, seconds, qdot0=None):
+    ctrl = bound(ImpedanceController(position_scale_m=0.05, rotation_scale_rad=0.1))
+    plant = FreeSpacePlant("peg", False, Q_NOMINAL, qdot0)
+    x0, R0 = plant.site("peg_tip")
+    return ctrl, drive(ctrl, plant, action, seconds, site="peg_tip"), x0, R0
+
+
+def test_impedance_step_follows_critically_damped_task_space_response():
+    """A 5 cm step along world x: the tip error follows e0 (1 + w t) exp(-w t), w = sqrt(2),
+    within 1% of e0 over 6 s (the residual is Jdot qdot, omitted as in the paper, and
+    Euler discretisation); the tip leaves the x line by < 0.5 mm."""
+    ctrl, run, x0, _ = impedance_run([1, 0, 0, 0, 0, 0], 6.0)
+    t = DT * np.arange(1, len(run["x"]) + 1)
+    w = np.sqrt(ctrl.stiffness[0])
+    err = x0[0] + 0.05 - run["x"][:, 0]
+    np.testing.assert_allclose(err, 0.05 * (1 + w * t) * np.exp(-w * t), atol=5e-4)
+    assert np.abs(run["x"][:, 1:] - x0[1:]).max() < 5e-4
+
+
+def test_impedance_rotation_about_world_z_is_about_world_z():
+    """A 0.1 rad rotation setpoint about world z: after 6 s the tool has turned 0.1 rad
+    (to 1%) about world z (off-axis < 1e-4 rad) and its tip moved < 0.5 mm."""
+    _, run, x0, R0 = impedance_run([0, 0, 0, 0, 0, 1], 6.0)
+    turned = mat_to_rotvec(run["R"][-1] @ R0.T)
+    assert turned[2] == pytest.approx(0.1, rel=0.01)
+    assert np.abs(turned[:2]).max() < 1e-4
+    assert np.abs(run["x"] - x0).max() < 5e-4
+
+
+def test_impedance_null_space_motion_decays():
+    """Joint velocity in the null space of J decays as exp(-B_null t): after 3 s it is
+    5% (+-1%) of its start, while the tip moves < 5 mm."""
+    ctrl = bound(ImpedanceController())
+    J = ctrl.robot_state(Q_NOMINAL[None], np.zeros((1, 7))).J[0]
+    null_direction = np.linalg.svd(J)[2][-1]
+    _, run, x0, _ = impedance_run(np.zeros(6), 3.0, qdot0=0.5 * null_direction)
+    assert np.linalg.norm(run["qdot"][-1]) / 0.5 == pytest.approx(np.exp(-3.0), abs=0.01)
+    assert np.abs(run["x"] - x0).max() < 5e-3
+
+
+def test_impedance_torques_stay_bounded_at_a_singular_pose():
+    """At the fully stretched (singular) pose, bang-bang actions at the SAC bound for 2 s:
+    the unclipped torque stays finite and within 10x the actuator limits, thanks to the
+    damped J+, and the applied torque within the limits."""
+    rng = np.random.default_rng(0)
+    ctrl = bound(ImpedanceController(bound=np.array([1.67] * 3 + [0.6] * 3)))
+    plant = FreeSpacePlant("peg", False, np.zeros(7))
+    for _ in range(20):
+        action = rng.choice([-1.0, 1.0], size=(1, 6)) * ctrl.bound
+        setpoint = ctrl.setpoint_from(action, plant.q, plant.qdot)
+        for _ in range(10):
+            raw = ctrl.control(setpoint, ctrl.robot_state(plant.q, plant.qdot))
+            assert np.isfinite(raw).all()
+            assert (np.abs(raw) <= 10 * ctrl.torque_limit_nm).all()
+            torque = ctrl.torque(setpoint, plant.q, plant.qdot)
+            assert (np.abs(torque) <= ctrl.torque_limit_nm).all()
+            plant.step(torque)
+
+
+# --- action mapping -------------------------------------------------------------------
+def test_zero_action_holds_and_unit_action_moves_setpoint_by_the_scale():
+    """a = 0 gives the hold setpoint; a unit action moves it by exactly the scale."""
+    q, qdot = Q_NOMINAL[None], np.zeros((1, 7))
+    torque = bound(TorqueController())
+    np.testing.assert_allclose(torque.setpoint_from(np.zeros((1, 7)), q, qdot)[0], 0.0)
+    np.testing.assert_allclose(
+        torque.setpoint_from(np.ones((1, 7)), q, qdot)[0][0],
+        2.2 * torque.subtree_mass / torque.subtree_mass[0],
+    )
+    for ctrl, scale in [(JointPDController(), 0.4), (InverseDynamicsController(), 2.0)]:
+        bound(ctrl)
+        np.testing.assert_allclose(ctrl.setpoint_from(np.zeros((1, 7)), q, qdot)[0], q)
+        unit = np.eye(7)[[3]]
+        np.testing.assert_allclose(ctrl.setpoint_from(unit, q, qdot)[0] - q, scale * unit)
+        np.testing.assert_allclose(ctrl.setpoint_from(unit, q, qdot)[1], 0.0)
+
+
+@pytest.mark.parametrize("frame", ["world", "tool"])
+def test_impedance_action_moves_setpoint_in_its_frame(frame):
+    """Position delta s_p a in the world or tool-site frame; R_des = Exp(s_r a) R."""
+    ctrl = bound(
+        ImpedanceController(position_scale_m=0.3, rotation_scale_rad=0.1, position_frame=frame)
+    )
+    state = ctrl.robot_state(Q_NOMINAL[None], np.zeros((1, 7)))
+    x_des, R_des, xd_des = ctrl.setpoint_from(np.zeros((1, 6)), Q_NOMINAL[None], np.zeros((1, 7)))
+    np.testing.assert_allclose(x_des, state.x)
+    np.testing.assert_allclose(R_des, state.R, atol=1e-12)
+    np.testing.assert_allclose(xd_des, 0.0)
+    a = np.array([[1.0, 0, 0, 0, 1.0, 0]])
+    x_des, R_des, _ = ctrl.setpoint_from(a, Q_NOMINAL[None], np.zeros((1, 7)))
+    axis = state.R[0][:, 0] if frame == "tool" else np.array([1.0, 0, 0])
+    np.testing.assert_allclose(x_des[0] - state.x[0], 0.3 * axis, atol=1e-12)
+    np.testing.assert_allclose(
+        R_des[0], rotvec_to_mat(np.array([0, 0.1, 0])) @ state.R[0], atol=1e-12
+    )
+
+
+def test_velocity_setpoints_extend_the_action():
+    """With velocity setpoints on, the action carries qd_des / xd_des too."""
+    q, qdot = Q_NOMINAL[None], np.zeros((1, 7))
+    ctrl = bound(JointPDController(velocity_setpoints=True))
+    assert ctrl.action_dim == 14 and ctrl.bound.shape == (14,)
+    _, qd_des = ctrl.setpoint_from(np.concatenate([np.zeros(7), np.ones(7)])[None], q, qdot)
+    np.testing.assert_allclose(qd_des, 0.4)
+    imp = bound(ImpedanceController(velocity_setpoints=True))
+    assert imp.action_dim == 12
+    _, _, xd_des = imp.setpoint_from(np.ones((1, 12)), q, qdot)
+    np.testing.assert_allclose(xd_des[0], [0.9] * 3 + [0.3] * 3)
+
+
+def test_bad_actions_raise():
+    """A non-finite action is an error naming the env; so is a wrong shape."""
+    ctrl = InverseDynamicsController()
+    ctrl.bind("peg", gravity=False, num_envs=3)
+    q, qdot = np.tile(Q_NOMINAL, (3, 1)), np.zeros((3, 7))
+    action = np.zeros((3, 7))
+    action[2, 0] = np.inf
+    with pytest.raises(ValueError, match=r"env index\(es\) \[2\]"):
+        ctrl.setpoint_from(action, q, qdot)
+    with pytest.raises(ValueError, match="shape"):
+        ctrl.setpoint_from(np.zeros((3, 6)), q, qdot)
+    with pytest.raises(ValueError, match="bound"):
+        TorqueController(bound=-1.0)
+    with pytest.raises(ValueError, match="position_frame"):
+        ImpedanceController(position_frame="tip")
+
+
+def test_model_quantities_match_mj_forward():
+    """H, C + G, G and J from the controller's reduced pipeline equal MuJoCo's full one."""
+    ctrl = bound(ImpedanceController(), gravity=True)
+    ctrl.needs = frozenset({"mass_matrix", "bias", "gravity", "jacobian"})
+    rng = np.random.default_rng(3)
+    q, qdot = Q_NOMINAL + rng.uniform(-0.5, 0.5, 7), rng.uniform(-1, 1, 7)
+    state = ctrl.robot_state(q[None], qdot[None])
+    m = ctrl.model
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = q, qdot
+    mujoco.mj_forward(m, d)
+    H = np.empty((7, 7))
+    mujoco.mj_fullM(m, d, H)
+    np.testing.assert_allclose(state.H[0], H, atol=1e-12)
+    np.testing.assert_allclose(state.bias[0], d.qfrc_bias, atol=1e-10)
+    d.qvel[:] = 0
+    mujoco.mj_forward(m, d)
+    np.testing.assert_allclose(state.gravity[0], d.qfrc_bias, atol=1e-10)

@@ -1,0 +1,84 @@
+"""make_env composes every task with every controller (SPEC section 10)."""
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import check_env_specs
+
+from torchrl_actionspaces import CONTROLLERS, TASKS, make_env
+from torchrl_actionspaces.transforms import ControllerTransform
+
+COMBOS = [(t, c) for t in TASKS for c in CONTROLLERS]
+
+
+@pytest.mark.parametrize("num_envs", [1, 16])
+@pytest.mark.parametrize(("task", "controller"), COMBOS)
+def test_every_combination_passes_check_env_specs(task, controller, num_envs):
+    env = make_env(task, controller, num_envs=num_envs, seed=0)
+    check_env_specs(env)
+    assert isinstance(env.transform, ControllerTransform)
+    spec = env.action_spec
+    np.testing.assert_allclose(spec.space.high[0].numpy(), env.transform.bound, rtol=1e-6)
+    np.testing.assert_allclose(spec.space.low[0].numpy(), -env.transform.bound, rtol=1e-6)
+
+
+@pytest.mark.parametrize("controller", list(CONTROLLERS))
+def test_policy_step_is_ten_substeps_and_episode_is_thirty_steps(controller):
+    """One policy step advances the base env by exactly 10 substeps; hammering ends
+    (truncated) at policy step 30 = 300 substeps, for every env."""
+    env = make_env("hammer", controller, num_envs=4, seed=0)
+    env.reset()
+    base = env.base_env
+    zero = TensorDict({"action": torch.zeros(env.action_spec.shape)}, batch_size=[4])
+    for k in range(1, 31):
+        out = env.step(zero.clone())["next"]
+        assert (base._substep_count == 10 * k).all()
+        assert bool(out["done"].all()) == (k == 30)
+    assert out["truncated"].all() and not out["terminated"].any()
+
+
+def test_finished_envs_are_not_stepped_past_their_end():
+    """After the last policy step, stepping again leaves a finished env where it was."""
+    env = make_env("hammer", "impedance", num_envs=2, seed=0)
+    env.reset()
+    action = TensorDict({"action": torch.full((2, 6), 0.3)}, batch_size=[2])
+    for _ in range(30):
+        env.step(action.clone())
+    q = env.base_env.qpos.copy()
+    env.step(action.clone())
+    np.testing.assert_array_equal(env.base_env.qpos, q)
+    assert (env.base_env._substep_count == 300).all()
+
+
+def test_bad_names_and_actions_raise_clear_errors():
+    with pytest.raises(ValueError, match="valid tasks: .*hammer"):
+        make_env("juggling", "impedance")
+    with pytest.raises(ValueError, match="valid controllers: .*joint_pd"):
+        make_env("hammer", "osc")
+    with pytest.raises(ValueError, match="valid settings: .*mass_scale"):
+        make_env("hammer", "impedance", stiffnes=3.0)
+    env = make_env("hammer", "joint_pd", num_envs=3, seed=0)
+    env.reset()
+    action = torch.zeros(3, 7)
+    action[1, 4] = float("nan")
+    with pytest.raises(ValueError, match=r"env index\(es\) \[1\]"):
+        env.step(TensorDict({"action": action}, batch_size=[3]))
+
+
+def test_settings_reach_env_and_controller():
+    env = make_env(
+        "hammer",
+        "inverse_dynamics",
+        physics_steps_per_substep=5,
+        kp=1.0,
+        scale_rad=1.0,
+        bound=3.0,
+        mass_scale=1.1,
+    )
+    env.reset()
+    assert env.base_env.model.opt.timestep == pytest.approx(0.002)
+    ctrl = env.transform
+    assert ctrl.kp == 1.0 and ctrl.kd == pytest.approx(2.0) and ctrl.mass_scale == 1.1
+    assert ctrl.timestep_s == pytest.approx(0.002)
+    np.testing.assert_allclose(env.action_spec.space.high[0].numpy(), 3.0)
