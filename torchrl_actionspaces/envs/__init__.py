@@ -2,7 +2,8 @@
 
 from torchrl_actionspaces.envs.base import ArmTaskEnv
 from torchrl_actionspaces.envs.hammer import HammerEnv
+from torchrl_actionspaces.envs.peg_insertion import PegInsertionEnv
 
-TASKS: dict[str, type[ArmTaskEnv]] = {"hammer": HammerEnv}
+TASKS: dict[str, type[ArmTaskEnv]] = {"peg_insertion": PegInsertionEnv, "hammer": HammerEnv}
 
-__all__ = ["TASKS", "ArmTaskEnv", "HammerEnv"]
+__all__ = ["TASKS", "ArmTaskEnv", "HammerEnv", "PegInsertionEnv"]
