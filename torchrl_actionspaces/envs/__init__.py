@@ -3,7 +3,12 @@
 from torchrl_actionspaces.envs.base import ArmTaskEnv
 from torchrl_actionspaces.envs.hammer import HammerEnv
 from torchrl_actionspaces.envs.peg_insertion import PegInsertionEnv
+from torchrl_actionspaces.envs.pushing import PushingEnv
 
-TASKS: dict[str, type[ArmTaskEnv]] = {"peg_insertion": PegInsertionEnv, "hammer": HammerEnv}
+TASKS: dict[str, type[ArmTaskEnv]] = {
+    "peg_insertion": PegInsertionEnv,
+    "hammer": HammerEnv,
+    "pushing": PushingEnv,
+}
 
-__all__ = ["TASKS", "ArmTaskEnv", "HammerEnv", "PegInsertionEnv"]
+__all__ = ["TASKS", "ArmTaskEnv", "HammerEnv", "PegInsertionEnv", "PushingEnv"]

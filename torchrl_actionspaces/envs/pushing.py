@@ -1,0 +1,107 @@
+"""Pushing (SPEC 4.3): push a block standing on a table onto a target pose.
+
+Gravity on; 2 s episodes (200 substeps, 20 policy steps); deterministic start
+q = (-0.3964, 0.9037, 0.2983, -1.3277, 0.3214, 1.0627, -0.3716), zero velocity, the
+peg tip near (0.83, -0.02, 1.18) beside the block, the block at rest on the table at
+(0.7, 0, 1.2) (2 um sunk into the soft contact). Scene: `assets/pushing_scene.xml`
+(block 30 x 2 x 6 cm, 1 kg; target (0.7, 0.1, 1.2) at +45 deg yaw).
+
+Observation (26): 10 q (7), 10 qdot (7), block - peg_tip position (3) and orientation
+rotvec(R_block R_tip^T) (3), peg tip linear and angular velocity (6), world frame.
+Reward per substep (per second): r = -10 ||dp|| - ||dtheta|| - (z_tip - 1.18)^2
+- 0.01 alpha^2, with dp = p_block - p_target (m), dtheta = rotvec(R_target R_block^T)
+(rad) and alpha the angle (rad) of the peg axis from straight down.
+Metric: 1 - ||p_block - p_target|| / ||p_block,0 - p_target||, 0 at the start and 1
+at the target (not clipped: moving the block away gives a negative score).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from torchrl_actionspaces.envs.base import ArmTaskEnv
+from torchrl_actionspaces.robot import NUM_JOINTS
+from torchrl_actionspaces.rotations import mat_to_rotvec
+
+INITIAL_Q = np.array([-0.3964, 0.9037, 0.2983, -1.3277, 0.3214, 1.0627, -0.3716])
+TIP_HEIGHT_M = 1.18
+
+
+class PushingEnv(ArmTaskEnv):
+    """Push a block to a target pose: base env taking joint torques for one substep."""
+
+    scene = "pushing"
+    tool = "peg"
+    gravity = True
+    episode_substeps = 200
+    observation_size = 26
+    kinematics_each_substep = True
+
+    def _setup(self) -> None:
+        block = self.model.joint("block")
+        self._block_qpos = slice(int(block.qposadr[0]), int(block.qposadr[0]) + 7)
+        self._block = self.model.body("block").id
+        self._tip = self.model.site("peg_tip").id
+        target = self.model.site("block_target").id
+        self.target_pos = self.model.site_pos[target].copy()
+        self.target_mat = np.empty(9)
+        mujoco.mju_quat2Mat(self.target_mat, self.model.site_quat[target])
+        self.target_mat = self.target_mat.reshape(3, 3)
+        self.block_start_qpos = self._settled_block_qpos()
+
+    def _settled_block_qpos(self) -> np.ndarray:
+        """Block pose (free-joint qpos) at rest on the table after 1 s from (0.7, 0, 1.2).
+
+        Placed exactly touching, the block would fall freely for one step (no contact at
+        zero distance) and bounce; at rest the soft contact sinks it by about 2 um.
+        """
+        d = mujoco.MjData(self.model)
+        for _ in range(round(1.0 / self.model.opt.timestep)):
+            d.qpos[:NUM_JOINTS] = INITIAL_Q
+            d.qvel[:NUM_JOINTS] = 0.0
+            mujoco.mj_step(self.model, d)
+        return d.qpos[self._block_qpos].copy()
+
+    def _initial_state(self, index: int, data: mujoco.MjData) -> None:
+        data.qpos[:NUM_JOINTS] = INITIAL_Q
+        data.qpos[self._block_qpos] = self.block_start_qpos
+
+    def block_pos(self) -> np.ndarray:
+        """Block centre (m) in every world, (num_envs, 3)."""
+        return self._qpos[:, self._block_qpos][:, :3].copy()
+
+    def block_mat(self) -> np.ndarray:
+        """Block orientation in every world, (num_envs, 3, 3)."""
+        return np.stack([d.xmat[self._block].reshape(3, 3) for d in self.datas])
+
+    def _observation(self) -> np.ndarray:
+        tip_mat = self.site_mat(self._tip)
+        return np.concatenate(
+            [
+                self.joint_observation(),
+                self.block_pos() - self.site_pos(self._tip),
+                mat_to_rotvec(self.block_mat() @ tip_mat.transpose(0, 2, 1)),
+                self.site_velocity(self._tip),
+            ],
+            axis=1,
+        )
+
+    def _substep_reward(self) -> np.ndarray:
+        position_error = np.linalg.norm(self.block_pos() - self.target_pos, axis=1)
+        rotation_error = np.linalg.norm(
+            mat_to_rotvec(self.target_mat @ self.block_mat().transpose(0, 2, 1)), axis=1
+        )
+        tip_height = self.site_pos(self._tip)[:, 2]
+        tip_axis = self.site_mat(self._tip)[:, :, 2]
+        tilt = np.arctan2(np.linalg.norm(tip_axis[:, :2], axis=1), -tip_axis[:, 2])
+        return (
+            -10.0 * position_error
+            - rotation_error
+            - (tip_height - TIP_HEIGHT_M) ** 2
+            - 0.01 * tilt**2
+        )
+
+    def _metric(self) -> np.ndarray:
+        start_distance = np.linalg.norm(self.block_start_qpos[:3] - self.target_pos)
+        return 1.0 - np.linalg.norm(self.block_pos() - self.target_pos, axis=1) / start_distance
