@@ -146,6 +146,23 @@ def test_hole_poses_cover_the_specified_ranges():
     assert set(quadrant[tilt > 5]) == {0, 1, 2, 3}
 
 
+def test_hole_geometry_and_finer_physics_setting():
+    """The hole is 16 box facets 50 mm deep on a r 0.1 m plate; hole_top is 50 mm above
+    hole_base along the axis. physics_steps_per_substep=5 (0.002 s) builds and resets."""
+    env = PegInsertionEnv(seed=0, physics_steps_per_substep=5)
+    env.reset()
+    m = env.model
+    facets = [m.geom(f"hole_facet{k}") for k in range(16)]
+    assert all(g.type[0] == mujoco.mjtGeom.mjGEOM_BOX for g in facets)
+    np.testing.assert_allclose([2 * g.size[2] for g in facets], DEPTH_M)
+    assert m.geom("hole_plate").size[0] == pytest.approx(0.1)
+    pos, mat = hole_frame(env, 0)
+    d = env.datas[0]
+    np.testing.assert_allclose(d.site("hole_base").xpos, pos, atol=1e-12)
+    np.testing.assert_allclose(d.site("hole_top").xpos, pos + DEPTH_M * mat[:, 2], atol=1e-12)
+    assert m.opt.timestep == pytest.approx(0.002)
+
+
 def test_hole_has_2_mm_radial_clearance():
     """With the peg aligned at mid-depth, shifting it 1.8 mm sideways touches nothing and
     2.3 mm touches a facet (the facets' inner faces are a 16-gon of apothem 8.725 mm;
