@@ -5,18 +5,25 @@ from __future__ import annotations
 import inspect
 
 import torch
-from torchrl.envs import TransformedEnv
+from torchrl.envs import RewardSum, TransformedEnv, VecNormV2
 
+from torchrl_actionspaces.defaults import controller_defaults
 from torchrl_actionspaces.envs import TASKS
 from torchrl_actionspaces.transforms import CONTROLLERS
 
 
 def _keywords(cls: type) -> set[str]:
-    return {
-        name
-        for name, p in inspect.signature(cls.__init__).parameters.items()
-        if p.kind is inspect.Parameter.KEYWORD_ONLY
-    }
+    """Keyword-only settings of `cls.__init__` and of its bases' (through **kwargs)."""
+    names: set[str] = set()
+    for klass in cls.__mro__:
+        init = klass.__dict__.get("__init__")
+        if init is None:
+            continue
+        params = inspect.signature(init).parameters.values()
+        names |= {p.name for p in params if p.kind is inspect.Parameter.KEYWORD_ONLY}
+        if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
+            break
+    return names
 
 
 def make_env(
@@ -57,3 +64,25 @@ def make_env(
     )
     transform = ctrl_cls(**{k: v for k, v in settings.items() if k in ctrl_keys})
     return TransformedEnv(base, transform)
+
+
+def make_training_env(cfg: dict, algorithm: str, num_envs: int | None = None) -> TransformedEnv:
+    """The env a recipe trains on: `make_env` with the algorithm's controller defaults
+    (SPEC section 5) under `cfg["controller_settings"]`, plus the episode return
+    (`RewardSum`) and, if `cfg["obs_norm"]`, running observation normalisation."""
+    settings = {
+        **controller_defaults(cfg["controller"], algorithm),
+        **cfg["controller_settings"],
+        **cfg["env_settings"],
+    }
+    env = make_env(
+        cfg["task"],
+        cfg["controller"],
+        num_envs=cfg["num_envs"] if num_envs is None else num_envs,
+        seed=cfg["seed"],
+        **settings,
+    )
+    env.append_transform(RewardSum())
+    if cfg["obs_norm"]:
+        env.append_transform(VecNormV2(in_keys=["observation"], reduce_batch_dims=True))
+    return env

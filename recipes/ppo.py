@@ -1,0 +1,115 @@
+"""PPO on one task x controller cell, as in the paper.
+
+    python recipes/ppo.py task=hammer controller=impedance seed=0 total_frames=20000 \
+        logger.backend=csv output_dir=runs/demo
+
+Settings live in ppo.yaml beside this file; any key can be overridden as key=value.
+Writes logs, checkpoints, episodes.csv and summary.json into output_dir.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import torch
+from torchrl.collectors import Collector
+from torchrl.objectives.value import GAE
+
+from torchrl_actionspaces.algorithms.ppo import PaperPPOLoss, make_ppo_actor_critic
+from torchrl_actionspaces.config import load_config
+from torchrl_actionspaces.make import make_training_env
+from torchrl_actionspaces.runs import Run, seed_everything
+
+
+def main(argv: list[str]) -> dict:
+    # --- settings ---------------------------------------------------------------------
+    cfg = load_config(Path(__file__).with_suffix(".yaml"), argv)
+    for key in ("frames_per_batch", "num_envs", "epochs", "num_minibatches"):
+        if cfg[key] <= 0:
+            raise ValueError(f"{key} must be positive, got {cfg[key]}")
+    if cfg["frames_per_batch"] % cfg["num_envs"]:
+        raise ValueError("frames_per_batch must be a multiple of num_envs")
+    run = Run(cfg, "ppo")
+    seed_everything(cfg["seed"])
+    torch.set_num_threads(cfg["torch_threads"])
+
+    # --- environment and networks --------------------------------------------------------
+    env = make_training_env(cfg, "ppo")
+    actor, critic = make_ppo_actor_critic(
+        env.observation_spec["observation"].shape[-1], env.action_spec, cfg["hidden"]
+    )
+    loss = PaperPPOLoss(
+        actor,
+        critic,
+        clip_epsilon=cfg["clip_epsilon"],
+        ent_coef=cfg["ent_coef"],
+        vf_coef=cfg["vf_coef"],
+    )
+    gae = GAE(gamma=cfg["gamma"], lmbda=cfg["gae_lambda"], value_network=critic)
+    optim = torch.optim.Adam(loss.parameters(), lr=cfg["lr"], eps=1e-5)
+
+    # --- resume ------------------------------------------------------------------------
+    if cfg["resume"]:
+        state = run.load_checkpoint()
+        loss.load_state_dict(state["loss"])
+        optim.load_state_dict(state["optim"])
+        env.transform.load_state_dict(state["env_transform"])
+
+    def checkpoint() -> None:
+        run.save_checkpoint(
+            {
+                "loss": loss.state_dict(),
+                "optim": optim.state_dict(),
+                "env_transform": env.transform.state_dict(),
+            }
+        )
+
+    # --- training loop -------------------------------------------------------------------
+    remaining = cfg["total_frames"] - run.frames
+    collector = Collector(
+        env if not cfg["num_collectors"] else [lambda: make_training_env(cfg, "ppo")],
+        actor,
+        frames_per_batch=cfg["frames_per_batch"],
+        total_frames=max(remaining, cfg["frames_per_batch"]),
+        num_collectors=cfg["num_collectors"] or None,
+        auto_register_policy_transforms=False,
+    )
+    run.install_signal_handlers()
+    run.progress()
+    tic = time.monotonic()
+    for batch in collector if remaining > 0 else []:
+        fps = batch.numel() / (time.monotonic() - tic)
+        run.record_batch(batch, fps)
+        if cfg["timeout_terminal"]:
+            batch["next", "terminated"] = batch["next", "done"].clone()
+        with torch.no_grad():
+            gae(batch)
+        flat = batch.reshape(-1)
+        for _ in range(cfg["epochs"]):
+            for index in torch.randperm(flat.numel()).chunk(cfg["num_minibatches"]):
+                losses = loss(flat[index])
+                optim.zero_grad()
+                PaperPPOLoss.total(losses).backward()
+                torch.nn.utils.clip_grad_norm_(loss.parameters(), cfg["max_grad_norm"])
+                optim.step()
+        collector.update_policy_weights_()
+        run.log({k: v.item() for k, v in losses.items() if v.numel() == 1})
+        if run.checkpoint_due() or run.stop_requested or run.frames >= cfg["total_frames"]:
+            checkpoint()
+        if run.stop_requested or run.frames >= cfg["total_frames"]:
+            break
+        tic = time.monotonic()
+    collector.shutdown()
+    summary = run.finish()
+    print(f"logs, checkpoints and summary.json in {run.dir}")
+    print(
+        f"steps to criterion: {summary['steps_to_criterion']}, "
+        f"final rolling score: {summary['final_rolling_metric']}"
+    )
+    return summary
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

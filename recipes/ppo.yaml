@@ -1,0 +1,36 @@
+# PPO (paper Table II; stable-baselines PPO2 where the paper is silent).
+# Override any key on the command line: python recipes/ppo.py task=hammer lr=1e-3
+task: hammer               # peg_insertion | hammer | pushing
+controller: impedance      # torque | joint_pd | inverse_dynamics | impedance
+seed: 0
+total_frames: 1000000      # environment (policy) steps, summed over envs
+output_dir: runs/ppo_hammer_impedance_seed0
+resume: false              # continue from the latest checkpoint in output_dir
+
+num_envs: 8                # envs batched in one process (released: 8)
+frames_per_batch: 2048     # environment steps per update (8 envs x 256 steps)
+lr: 2.5e-4                 # paper (released configs: 1e-3)
+gamma: 1.0
+gae_lambda: 0.95
+vf_coef: 0.5
+ent_coef: 0.01
+max_grad_norm: 0.5
+num_minibatches: 4
+epochs: 4
+clip_epsilon: 0.2
+hidden: 64
+timeout_terminal: true     # time-limit ends count as terminal in the value targets
+obs_norm: false            # running observation normalisation (VecNormalize)
+
+controller_settings: {}    # overrides of the controller's PPO defaults (bound, scale, gains)
+env_settings: {}           # task env settings (hole_clearance_m, physics_steps_per_substep)
+
+window: 100                # episodes in the rolling score
+criterion: 0.8             # success criterion on the rolling score
+checkpoint_interval: 50000 # environment steps between checkpoints
+num_collectors: 0          # 0: collect in this process; k: k worker processes
+torch_threads: 1           # intra-op threads; small networks run fastest on one
+progress: true
+logger:
+  backend: csv             # csv | wandb (offline) | none
+  project: torchrl-actionspaces

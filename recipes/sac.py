@@ -1,0 +1,118 @@
+"""SAC (first version, with a state-value network) on one task x controller cell.
+
+    python recipes/sac.py task=hammer controller=impedance seed=0 total_frames=20000 \
+        logger.backend=csv output_dir=runs/demo
+
+Settings live in sac.yaml beside this file; any key can be overridden as key=value.
+Writes logs, checkpoints (with the replay buffer), episodes.csv and summary.json.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import torch
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.objectives import SoftUpdate
+
+from torchrl_actionspaces.algorithms.sac import PaperSACLoss, make_sac_networks
+from torchrl_actionspaces.config import load_config
+from torchrl_actionspaces.defaults import default_reward_scale
+from torchrl_actionspaces.make import make_training_env
+from torchrl_actionspaces.runs import Run, seed_everything
+
+
+def main(argv: list[str]) -> dict:
+    # --- settings ---------------------------------------------------------------------
+    cfg = load_config(Path(__file__).with_suffix(".yaml"), argv)
+    for key in ("frames_per_batch", "num_envs", "batch_size", "buffer_size"):
+        if cfg[key] <= 0:
+            raise ValueError(f"{key} must be positive, got {cfg[key]}")
+    reward_scale = cfg["reward_scale"] or default_reward_scale(cfg["task"], "sac")
+    run = Run(cfg, "sac")
+    seed_everything(cfg["seed"])
+    torch.set_num_threads(cfg["torch_threads"])
+
+    # --- environment, networks, replay buffer ------------------------------------------
+    env = make_training_env(cfg, "sac")
+    actor, qvalue, value = make_sac_networks(
+        env.observation_spec["observation"].shape[-1], env.action_spec, cfg["hidden"]
+    )
+    loss = PaperSACLoss(actor, qvalue, value, gamma=cfg["gamma"], alpha_init=cfg["alpha_init"])
+    target_update = SoftUpdate(loss, tau=cfg["tau"])
+    optim = torch.optim.Adam(loss.parameters(), lr=cfg["lr"])
+    buffer = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(cfg["buffer_size"]), batch_size=cfg["batch_size"]
+    )
+
+    # --- resume ------------------------------------------------------------------------
+    if cfg["resume"]:
+        state = run.load_checkpoint()
+        loss.load_state_dict(state["loss"])
+        optim.load_state_dict(state["optim"])
+        buffer.load_state_dict(state["buffer"])
+        env.transform.load_state_dict(state["env_transform"])
+
+    def checkpoint() -> None:
+        run.save_checkpoint(
+            {
+                "loss": loss.state_dict(),
+                "optim": optim.state_dict(),
+                "buffer": buffer.state_dict(),
+                "env_transform": env.transform.state_dict(),
+            }
+        )
+
+    # --- training loop -------------------------------------------------------------------
+    remaining = cfg["total_frames"] - run.frames
+    collector = Collector(
+        env if not cfg["num_collectors"] else [lambda: make_training_env(cfg, "sac")],
+        actor,
+        frames_per_batch=cfg["frames_per_batch"],
+        total_frames=max(remaining, cfg["frames_per_batch"]),
+        init_random_frames=max(cfg["learning_starts"] - run.frames, 0),
+        num_collectors=cfg["num_collectors"] or None,
+        auto_register_policy_transforms=False,
+    )
+    run.install_signal_handlers()
+    run.progress()
+    tic = time.monotonic()
+    losses = None
+    for batch in collector if remaining > 0 else []:
+        fps = batch.numel() / (time.monotonic() - tic)
+        run.record_batch(batch, fps)
+        batch = batch.reshape(-1).exclude("loc", "scale")
+        if cfg["timeout_terminal"]:
+            batch["next", "terminated"] = batch["next", "done"].clone()
+        batch["next", "reward"] = batch["next", "reward"] * reward_scale
+        buffer.extend(batch)
+        if run.frames >= cfg["learning_starts"]:
+            for _ in range(batch.numel() * cfg["utd_ratio"]):
+                losses = loss(buffer.sample())
+                optim.zero_grad()
+                sum(v for k, v in losses.items() if k.startswith("loss_")).backward()
+                optim.step()
+                target_update.step()
+            collector.update_policy_weights_()
+        if losses is not None and run.frames % 1000 < batch.numel():
+            run.log({k: v.item() for k, v in losses.items() if v.numel() == 1})
+        if run.checkpoint_due() or run.stop_requested or run.frames >= cfg["total_frames"]:
+            checkpoint()
+        if run.stop_requested or run.frames >= cfg["total_frames"]:
+            break
+        tic = time.monotonic()
+    collector.shutdown()
+    summary = run.finish()
+    print(f"logs, checkpoints and summary.json in {run.dir}")
+    print(
+        f"steps to criterion: {summary['steps_to_criterion']}, "
+        f"final rolling score: {summary['final_rolling_metric']}"
+    )
+    return summary
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

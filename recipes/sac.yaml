@@ -1,0 +1,36 @@
+# SAC, first version with a state-value network (paper Table II; stable-baselines SAC
+# where the paper is silent). Override any key: python recipes/sac.py task=pushing
+task: hammer               # peg_insertion | hammer | pushing
+controller: impedance      # torque | joint_pd | inverse_dynamics | impedance
+seed: 0
+total_frames: 250000       # environment (policy) steps (released budgets 250k-500k)
+output_dir: runs/sac_hammer_impedance_seed0
+resume: false              # continue from the latest checkpoint in output_dir
+
+num_envs: 1                # one environment, as released
+frames_per_batch: 1        # environment steps between updates
+utd_ratio: 1               # gradient steps per environment step
+learning_starts: 100       # uniform random actions before this many steps
+buffer_size: 50000
+batch_size: 64
+lr: 3.0e-4                 # policy, Q, V and entropy coefficient
+gamma: 0.99
+tau: 0.005                 # Polyak averaging of the target value network
+alpha_init: 1.0            # adaptive entropy coefficient, target -dim(A)
+hidden: 64
+reward_scale: null         # null: 100 on hammering (released), 1 elsewhere
+timeout_terminal: true     # time-limit ends count as terminal in the value targets
+obs_norm: false            # running observation normalisation
+
+controller_settings: {}    # overrides of the controller's SAC defaults (bound, scale, gains)
+env_settings: {}           # task env settings
+
+window: 100                # episodes in the rolling score
+criterion: 0.8             # success criterion on the rolling score
+checkpoint_interval: 25000 # environment steps between checkpoints (replay buffer included)
+num_collectors: 0          # 0: collect in this process; k: k worker processes
+torch_threads: 1           # intra-op threads; small networks run fastest on one
+progress: true
+logger:
+  backend: csv             # csv | wandb (offline) | none
+  project: torchrl-actionspaces

@@ -1,0 +1,1 @@
+"""The paper's algorithms as TorchRL loss modules, one module per algorithm."""

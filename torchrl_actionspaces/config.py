@@ -1,0 +1,74 @@
+"""Recipe configs: a YAML file of defaults plus `key=value` command-line overrides.
+
+Keys are dotted for nested sections (`logger.backend=wandb`). A value is parsed as YAML
+(`lr=1e-3`, `resume=true`, `controller_settings.bound=[1, 1, 1, 0.5, 0.5, 0.5]`) and must
+match the type of its default; sections whose default is an empty mapping
+(`controller_settings`, `env_settings`) accept any key, checked later by `make_env`.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+Config = dict[str, Any]
+FREE_SECTIONS = ("controller_settings", "env_settings")
+
+
+def load_config(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Config:
+    """Defaults from the YAML file at `path`, then each `key=value` override in order."""
+    with open(path) as f:
+        cfg = yaml.safe_load(f)
+    return apply_overrides(cfg, overrides)
+
+
+def _keys(cfg: Config, prefix: str = "") -> list[str]:
+    out = []
+    for k, v in cfg.items():
+        if isinstance(v, dict) and k not in FREE_SECTIONS:
+            out += _keys(v, f"{prefix}{k}.")
+        else:
+            out.append(f"{prefix}{k}")
+    return out
+
+
+def _check_type(key: str, default: Any, value: Any) -> Any:
+    if default is None or value is None:
+        return value
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ValueError(f"config key {key!r} takes true/false, got {value!r}")
+        return value
+    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(default, int) and isinstance(value, float) and value.is_integer():
+        return int(value)
+    if not isinstance(value, type(default)) or isinstance(value, bool) != isinstance(default, bool):
+        raise ValueError(
+            f"config key {key!r} takes a {type(default).__name__}, got {value!r} "
+            f"({type(value).__name__})"
+        )
+    return value
+
+
+def apply_overrides(cfg: Config, overrides: list[str] | tuple[str, ...]) -> Config:
+    """A copy of `cfg` with `key=value` overrides applied; unknown keys raise ValueError."""
+    cfg = copy.deepcopy(cfg)
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"override {item!r} is not of the form key=value")
+        value = yaml.safe_load(raw) if raw else None
+        *sections, leaf = key.split(".")
+        node = cfg
+        for part in sections:
+            node = node.get(part) if isinstance(node, dict) else None
+        if not isinstance(node, dict) or (
+            leaf not in node and not (len(sections) == 1 and sections[0] in FREE_SECTIONS)
+        ):
+            raise ValueError(f"unknown config key {key!r}; valid keys: {', '.join(_keys(cfg))}")
+        node[leaf] = _check_type(key, node[leaf], value) if leaf in node else value
+    return cfg
