@@ -31,12 +31,12 @@ def main(argv: list[str]) -> dict:
             raise ValueError(f"{key} must be positive, got {cfg[key]}")
     if cfg["frames_per_batch"] % cfg["num_envs"]:
         raise ValueError("frames_per_batch must be a multiple of num_envs")
-    run = Run(cfg, "ppo")
     seed_everything(cfg["seed"])
     torch.set_num_threads(cfg["torch_threads"])
 
     # --- environment and networks --------------------------------------------------------
     env = make_training_env(cfg, "ppo")
+    run = Run(cfg, "ppo")
     actor, critic = make_ppo_actor_critic(
         env.observation_spec["observation"].shape[-1], env.action_spec, cfg["hidden"]
     )

@@ -32,12 +32,12 @@ def main(argv: list[str]) -> dict:
         if cfg[key] <= 0:
             raise ValueError(f"{key} must be positive, got {cfg[key]}")
     reward_scale = cfg["reward_scale"] or default_reward_scale(cfg["task"], "sac")
-    run = Run(cfg, "sac")
     seed_everything(cfg["seed"])
     torch.set_num_threads(cfg["torch_threads"])
 
     # --- environment, networks, replay buffer ------------------------------------------
     env = make_training_env(cfg, "sac")
+    run = Run(cfg, "sac")
     actor, qvalue, value = make_sac_networks(
         env.observation_spec["observation"].shape[-1], env.action_spec, cfg["hidden"]
     )
@@ -97,11 +97,12 @@ def main(argv: list[str]) -> dict:
                 optim.step()
                 target_update.step()
             collector.update_policy_weights_()
-        if losses is not None and run.frames % 1000 < batch.numel():
+        last = run.stop_requested or run.frames >= cfg["total_frames"]
+        if losses is not None and (run.frames % cfg["log_interval"] < batch.numel() or last):
             run.log({k: v.item() for k, v in losses.items() if v.numel() == 1})
-        if run.checkpoint_due() or run.stop_requested or run.frames >= cfg["total_frames"]:
+        if run.checkpoint_due() or last:
             checkpoint()
-        if run.stop_requested or run.frames >= cfg["total_frames"]:
+        if last:
             break
         tic = time.monotonic()
     collector.shutdown()

@@ -30,6 +30,7 @@ criterion: 0.8             # success criterion on the rolling score
 checkpoint_interval: 25000 # environment steps between checkpoints (replay buffer included)
 num_collectors: 0          # 0: collect in this process; k: k worker processes
 torch_threads: 1           # intra-op threads; small networks run fastest on one
+log_interval: 1000          # environment steps between loss logs
 progress: true
 logger:
   backend: csv             # csv | wandb (offline) | none

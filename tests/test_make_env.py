@@ -82,3 +82,20 @@ def test_settings_reach_env_and_controller():
     assert ctrl.kp == 1.0 and ctrl.kd == pytest.approx(2.0) and ctrl.mass_scale == 1.1
     assert ctrl.timestep_s == pytest.approx(0.002)
     np.testing.assert_allclose(env.action_spec.space.high[0].numpy(), 3.0)
+
+
+@pytest.mark.parametrize(
+    ("task", "expected"),
+    [
+        ("peg_insertion", (0.3, 0.1, "tool")),
+        ("hammer", (0.9, 0.3, "world")),
+        ("pushing", (0.9, 0.3, "world")),
+    ],
+)
+def test_impedance_scales_and_frame_follow_the_task(task, expected):
+    """SPEC 5: s_p = 0.3 m, s_r = 0.1 rad in the peg-tip frame for peg insertion;
+    0.9 m, 0.3 rad in the world frame for hammering and pushing; explicit settings win."""
+    ctrl = make_env(task, "impedance").transform
+    assert (ctrl.position_scale_m, ctrl.rotation_scale_rad, ctrl.position_frame) == expected
+    ctrl = make_env(task, "impedance", position_scale_m=0.5, position_frame="world").transform
+    assert (ctrl.position_scale_m, ctrl.position_frame) == (0.5, "world")

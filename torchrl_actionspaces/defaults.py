@@ -17,7 +17,9 @@ ALGORITHMS = ("ppo", "sac")
 def controller_defaults(controller: str, algorithm: str) -> dict[str, Any]:
     """Controller settings (bound, and for SAC + inverse dynamics scale and Kp)."""
     if algorithm not in ALGORITHMS:
-        raise ValueError(f"unknown algorithm {algorithm!r}; valid: {', '.join(ALGORITHMS)}")
+        raise ValueError(
+            f"unknown algorithm {algorithm!r}; valid algorithms: {', '.join(ALGORITHMS)}"
+        )
     half_range = JOINT_LIMIT_RAD
     table = {
         ("torque", "ppo"): {"bound": 136.0},  # joint 1 up to 300 N m
@@ -35,7 +37,9 @@ def controller_defaults(controller: str, algorithm: str) -> dict[str, Any]:
     }
     if (controller, algorithm) not in table:
         valid = sorted({c for c, _ in table})
-        raise ValueError(f"unknown controller {controller!r}; valid: {', '.join(valid)}")
+        raise ValueError(
+            f"unknown controller {controller!r}; valid controllers: {', '.join(valid)}"
+        )
     return dict(table[controller, algorithm])
 
 
