@@ -13,8 +13,11 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
+# PPO with the impedance controller learns hammering in about 120k steps (a few minutes).
+DEMO_ARGS ?= task=hammer controller=impedance seed=0 total_frames=150000 output_dir=runs/demo_ppo_hammer_impedance
+
 demo: $(STAMP)
-	$(PY) -m torchrl_actionspaces.demo
+	$(PY) recipes/ppo.py $(DEMO_ARGS)
 
 # pytest exits 5 when it collects no test: treat that as a failure, not a pass.
 test: $(STAMP)
