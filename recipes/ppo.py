@@ -20,7 +20,7 @@ from torchrl.objectives.value import GAE
 from torchrl_actionspaces.algorithms.ppo import PaperPPOLoss, make_ppo_actor_critic
 from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.make import make_training_env
-from torchrl_actionspaces.runs import Run, seed_everything
+from torchrl_actionspaces.runs import Run, seed_everything, stable_transitions
 
 
 def main(argv: list[str]) -> dict:
@@ -86,9 +86,9 @@ def main(argv: list[str]) -> dict:
             batch["next", "terminated"] = batch["next", "done"].clone()
         with torch.no_grad():
             gae(batch)
-        flat = batch.reshape(-1)
+        flat = stable_transitions(batch.reshape(-1))
         for _ in range(cfg["epochs"]):
-            for index in torch.randperm(flat.numel()).chunk(cfg["num_minibatches"]):
+            for index in torch.randperm(flat.shape[0]).chunk(cfg["num_minibatches"]):
                 losses = loss(flat[index])
                 optim.zero_grad()
                 PaperPPOLoss.total(losses).backward()

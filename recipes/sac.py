@@ -22,7 +22,7 @@ from torchrl_actionspaces.algorithms.sac import PaperSACLoss, make_sac_networks
 from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.defaults import default_reward_scale
 from torchrl_actionspaces.make import make_training_env
-from torchrl_actionspaces.runs import Run, seed_everything
+from torchrl_actionspaces.runs import Run, seed_everything, stable_transitions
 
 
 def main(argv: list[str]) -> dict:
@@ -88,7 +88,9 @@ def main(argv: list[str]) -> dict:
         if cfg["timeout_terminal"]:
             batch["next", "terminated"] = batch["next", "done"].clone()
         batch["next", "reward"] = batch["next", "reward"] * reward_scale
-        buffer.extend(batch)
+        transitions = stable_transitions(batch)
+        if transitions.shape[0]:
+            buffer.extend(transitions)
         if run.frames >= cfg["learning_starts"]:
             for _ in range(batch.numel() * cfg["utd_ratio"]):
                 losses = loss(buffer.sample())

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import torch
 import yaml
+from tensordict import TensorDictBase
 from tqdm import tqdm
 
 from torchrl_actionspaces.measure import EpisodeTracker
@@ -58,6 +59,16 @@ def set_rng_state(state: dict[str, Any]) -> None:
     random.setstate(state["python"])
     np.random.set_state(state["numpy"])
     torch.set_rng_state(state["torch"])
+
+
+def stable_transitions(batch: TensorDictBase) -> TensorDictBase:
+    """The transitions of a flat `batch` that may enter a loss or a replay buffer: not
+    flagged unstable by the env (MuJoCo divergence), and with every value finite."""
+    keep = ~batch["next", "unstable"].reshape(-1)
+    for value in batch.values(include_nested=True, leaves_only=True):
+        if torch.is_floating_point(value):
+            keep &= torch.isfinite(value).reshape(batch.numel(), -1).all(1)
+    return batch[keep]
 
 
 def seed_everything(seed: int) -> None:
@@ -189,7 +200,7 @@ class Run:
         finished = self.tracker.update(batch, self.frames)
         self.frames += batch.numel()
         rolling = self.tracker.rolling
-        scalars = {"fps": fps}
+        scalars = {"fps": fps, "unstable_episodes": self.tracker.unstable}
         if finished:
             scalars["episode_score"] = float(np.mean([s for _, s, _ in finished]))
             scalars["episode_reward"] = float(np.mean([r for _, _, r in finished]))

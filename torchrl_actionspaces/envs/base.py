@@ -25,6 +25,12 @@ from torchrl.envs import EnvBase
 from torchrl_actionspaces.robot import NUM_JOINTS, TORQUE_LIMIT_NM, scene_model
 
 SUBSTEP_DT_S = 0.01
+# MuJoCo's "Nan, Inf or huge value in QPOS/QVEL/QACC": it then resets the data to qpos0
+DIVERGENCE_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+)
 OBS_JOINT_SCALE = 10.0
 
 
@@ -129,14 +135,14 @@ class ArmTaskEnv(EnvBase):
         """Hold `torque_nm` (num_envs, 7), clipped to the limits, for one 0.01 s substep.
 
         Finished worlds are not stepped. A world whose state becomes non-finite, that
-        raises MuJoCo's bad-acceleration warning (after which MuJoCo resets it to
+        raises MuJoCo's bad qpos/qvel/qacc warning (after which MuJoCo resets it to
         qpos0) or whose arm spins faster than `unstable_speed_rad_s` is put back to its
         previous state at rest, marked unstable and finished.
         """
         torque = np.clip(torque_nm, -self.torque_limit_nm, self.torque_limit_nm)
         active = np.flatnonzero(~self._finished)
         previous_qpos = self._qpos.copy()
-        bad_acc = np.zeros(self.num_envs, dtype=bool)
+        diverged = np.zeros(self.num_envs, dtype=bool)
         m = self.model
         for i in active:
             d = self.datas[i]
@@ -145,14 +151,15 @@ class ArmTaskEnv(EnvBase):
                 mujoco.mj_step(m, d)
             self._qpos[i] = d.qpos
             self._qvel[i] = d.qvel
-            bad_acc[i] = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
-        unstable = bad_acc | ~(np.isfinite(self._qpos).all(1) & np.isfinite(self._qvel).all(1))
+            diverged[i] = any(d.warning[w].number > 0 for w in DIVERGENCE_WARNINGS)
+        unstable = diverged | ~(np.isfinite(self._qpos).all(1) & np.isfinite(self._qvel).all(1))
         with np.errstate(invalid="ignore"):
             unstable |= ~(np.abs(self._qvel[:, :NUM_JOINTS]).max(1) <= self.unstable_speed_rad_s)
         unstable &= ~self._finished
         for i in np.flatnonzero(unstable):
             d = self.datas[i]
-            d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 0
+            for w in DIVERGENCE_WARNINGS:
+                d.warning[w].number = 0
             d.qpos[:] = previous_qpos[i]
             d.qvel[:] = 0.0
             mujoco.mj_forward(m, d)
@@ -255,6 +262,7 @@ class ArmTaskEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get("action")
+        check_float(action, "torque action")
         if action.shape != (self.num_envs, NUM_JOINTS):
             raise ValueError(
                 f"torque action must have shape ({self.num_envs}, {NUM_JOINTS}), "
@@ -294,3 +302,9 @@ def check_finite(values: np.ndarray, what: str) -> None:
     bad = ~np.isfinite(values).reshape(values.shape[0], -1).all(1)
     if bad.any():
         raise ValueError(f"non-finite {what} for env index(es) {np.flatnonzero(bad).tolist()}")
+
+
+def check_float(values: torch.Tensor, what: str) -> None:
+    """Raise TypeError unless `values` is a floating-point tensor."""
+    if not torch.is_floating_point(values):
+        raise TypeError(f"{what} must be a floating-point tensor, got {values.dtype}")

@@ -29,7 +29,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite, TensorSpec
 from torchrl.envs import Transform
 
-from torchrl_actionspaces.envs.base import SUBSTEP_DT_S, ArmTaskEnv, check_finite
+from torchrl_actionspaces.envs.base import SUBSTEP_DT_S, ArmTaskEnv, check_finite, check_float
 from torchrl_actionspaces.robot import (
     NUM_JOINTS,
     TOOL_SITES,
@@ -189,7 +189,8 @@ class ControllerTransform(Transform):
         return np.clip(u, -self.torque_limit_nm, self.torque_limit_nm)
 
     def setpoint_from(self, action: np.ndarray, q: np.ndarray, qdot: np.ndarray):
-        """Setpoint from a policy action (N, action_dim) and the state (q, qdot) at t_k."""
+        """Setpoint from a policy action (N, action_dim), clipped to the bound (PPO's
+        Gaussian samples may exceed it), and the state (q, qdot) at t_k."""
         action = np.asarray(action, dtype=np.float64)
         expected = (q.shape[0], self.action_dim)
         if action.shape != expected:
@@ -198,6 +199,7 @@ class ControllerTransform(Transform):
                 f"got {tuple(action.shape)}"
             )
         check_finite(action, f"{type(self).__name__} action")
+        action = np.clip(action, -self.bound, self.bound)
         return self.setpoint(action, self.robot_state(q, qdot))
 
     # --- TorchRL plumbing -------------------------------------------------------------
@@ -227,7 +229,9 @@ class ControllerTransform(Transform):
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         base = self._base_env()
-        action = tensordict.get("action").detach().cpu().numpy()
+        action = tensordict.get("action")
+        check_float(action, f"{type(self).__name__} action")
+        action = action.detach().cpu().numpy()
         setpoint = self.setpoint_from(action, base.qpos[:, :NUM_JOINTS], base.qvel[:, :NUM_JOINTS])
         for _ in range(self.substeps - 1):
             base.substep(

@@ -1,0 +1,186 @@
+"""Reliability: bad input, divergence, interruption, corrupt checkpoints, determinism."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+from test_recipes import RECIPES, SMALL, read_episodes, run
+
+from torchrl_actionspaces import make_env
+from torchrl_actionspaces.envs.hammer import INITIAL_Q
+
+
+# --- bad input ---------------------------------------------------------------------------
+def test_wrong_action_dtype_and_out_of_bound_actions():
+    """An integer action is a TypeError; an action beyond the bound acts as the bound
+    (PPO's Gaussian samples are clipped to the Box, as stable-baselines did)."""
+    env = make_env("hammer", "joint_pd", num_envs=2, seed=0)
+    env.reset()
+    with pytest.raises(TypeError, match="floating-point"):
+        env.step(TensorDict({"action": torch.zeros(2, 7, dtype=torch.int64)}, batch_size=[2]))
+    ctrl = env.transform
+    q, qdot = np.tile(INITIAL_Q, (2, 1)), np.zeros((2, 7))
+    at_bound = ctrl.setpoint_from(np.tile(ctrl.bound, (2, 1)), q, qdot)[0]
+    beyond = ctrl.setpoint_from(np.tile(5 * ctrl.bound, (2, 1)), q, qdot)[0]
+    np.testing.assert_array_equal(beyond, at_bound)
+
+
+# --- divergence --------------------------------------------------------------------------
+def test_divergence_resets_only_the_affected_env_and_flags_it():
+    """A world whose velocities blow up (MuJoCo's bad-qvel warning, after which MuJoCo
+    silently resets it to qpos0) is put back at its last finite state, flagged unstable
+    and ended; the other worlds are untouched; the next auto-reset restarts only it."""
+    env = make_env("hammer", "impedance", num_envs=3, seed=0)
+    td = env.reset()
+    action = torch.full((3, 6), 0.2)
+    td, td_next = env.step_and_maybe_reset(td.set("action", action))
+    base = env.base_env
+    base.datas[1].qvel[:7] = 1e15
+    q_before = base.qpos.copy()
+    td, td_next = env.step_and_maybe_reset(td_next.set("action", action))
+    out = td["next"]
+    assert out["unstable"][:, 0].tolist() == [False, True, False]
+    assert out["done"][:, 0].tolist() == [False, True, False]
+    assert torch.isfinite(out["observation"]).all() and torch.isfinite(out["reward"]).all()
+    np.testing.assert_allclose(out["q"][1].numpy(), q_before[1, :7], atol=1e-6)
+    # only env 1 was reset for the next step
+    np.testing.assert_allclose(td_next["q"][1].numpy(), INITIAL_Q, atol=1e-6)
+    assert not td_next["unstable"].any()
+    assert (base._substep_count == [20, 0, 20]).all()
+
+
+@pytest.mark.parametrize("name", ["ppo", "sac"])
+def test_training_continues_through_divergence(tmp_path, name):
+    """A torque controller 50x too strong (110 N m per unit on joint 1) spins the arm past
+    the 50 rad/s stability limit: those episodes are flagged and counted, training goes
+    on to its budget, and nothing non-finite reaches the networks or the replay buffer."""
+    frames = 2048 if name == "ppo" else 300
+    summary = run(
+        name,
+        tmp_path,
+        "controller=torque",
+        f"total_frames={frames}",
+        "controller_settings.scale_nm=110.0",
+    )
+    assert summary["complete"] and summary["unstable_episodes"] > 0
+    state = torch.load(tmp_path / "checkpoints" / f"ckpt_{frames:012d}.pt", weights_only=False)
+    assert all(torch.isfinite(v).all() for v in state["loss"].values() if v.is_floating_point())
+    if name == "sac":
+        storage = state["buffer"]["_storage"]
+        stored = {k: v[: storage["_len"]] for k, v in storage["_storage"].items()}
+        assert 0 < storage["_len"] < frames  # unstable transitions were left out
+        assert not stored["next.unstable"].any()
+        assert all(torch.isfinite(v).all() for v in stored.values() if v.is_floating_point())
+
+
+# --- interruption ------------------------------------------------------------------------
+def start_run(tmp_path, *extra: str) -> subprocess.Popen:
+    cmd = [
+        sys.executable,
+        str(RECIPES / "ppo.py"),
+        *SMALL["ppo"],
+        f"output_dir={tmp_path}",
+        "total_frames=1000000",
+        "logger.backend=none",
+        "checkpoint_interval=1024",
+        *extra,
+    ]
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def wait_for_checkpoints(tmp_path, proc, count: int) -> None:
+    deadline = time.monotonic() + 300
+    while len(list(tmp_path.glob("checkpoints/ckpt_*.pt"))) < count:
+        assert proc.poll() is None and time.monotonic() < deadline, "run stopped or stalled"
+        time.sleep(0.1)
+
+
+def test_sigkill_then_resume_continues_from_the_last_checkpoint(tmp_path):
+    """SIGKILL mid-run loses at most the last checkpoint interval: resume=true restarts at
+    the newest checkpoint's frame count, with the episode history up to it."""
+    proc = start_run(tmp_path)
+    try:
+        wait_for_checkpoints(tmp_path, proc, 2)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=60)
+    finally:
+        proc.kill()
+    assert not (tmp_path / "summary.json").exists()
+    newest = sorted(tmp_path.glob("checkpoints/ckpt_*.pt"))[-1]
+    frames = torch.load(newest, weights_only=False)["frames"]
+    episodes_at_checkpoint = len(read_episodes(tmp_path))
+    resumed = run("ppo", tmp_path, f"total_frames={frames + 1024}", "resume=true")
+    assert resumed["frames"] == frames + 1024
+    episodes = read_episodes(tmp_path)
+    assert all(int(e["end_step"]) <= frames for e in episodes[:episodes_at_checkpoint])
+    assert int(episodes[episodes_at_checkpoint]["end_step"]) > frames
+
+
+def test_sigint_checkpoints_and_exits_cleanly(tmp_path):
+    """SIGINT (Ctrl-C) behaves like SIGTERM: checkpoint, summary, exit code 0."""
+    proc = start_run(tmp_path)
+    try:
+        wait_for_checkpoints(tmp_path, proc, 1)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=120) == 0
+    finally:
+        proc.kill()
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    newest = sorted(tmp_path.glob("checkpoints/ckpt_*.pt"))[-1]
+    assert summary["frames"] == torch.load(newest, weights_only=False)["frames"]
+
+
+def test_corrupt_checkpoint_falls_back_to_the_previous_one(tmp_path):
+    """A truncated newest checkpoint is detected (with a warning) and the previous one
+    is used: the resumed run continues from the older frame count."""
+    run("ppo", tmp_path, "total_frames=2048", "checkpoint_interval=1024")
+    newest, older = sorted(tmp_path.glob("checkpoints/ckpt_*.pt"))[::-1]
+    newest.write_bytes(newest.read_bytes()[:1000])
+    with pytest.warns(UserWarning, match="unreadable"):
+        resumed = run("ppo", tmp_path, "total_frames=3072", "resume=true")
+    assert resumed["frames"] == 3072
+    # episodes restart at the resumed frame count: the first new one ends 4 envs x 30
+    # steps after 1024 (first-run episodes end at multiples of 120)
+    ends = [int(e["end_step"]) for e in read_episodes(tmp_path)]
+    assert 1024 + 120 in ends and ends == sorted(ends)
+    assert not [e for e in ends if 1024 < e < 1144]
+
+
+# --- determinism --------------------------------------------------------------------------
+@pytest.mark.parametrize(("name", "frames"), [("ppo", 1024), ("sac", 150)])
+def test_same_seed_same_rollouts_and_parameters(tmp_path, name, frames):
+    """Same seed and config on CPU, in-process collection: identical episodes (scores and
+    returns) and bit-identical parameters after the first update(s); another seed
+    differs."""
+    results = []
+    for out, seed in [("a", 0), ("b", 0), ("c", 1)]:
+        run(name, tmp_path / out, f"total_frames={frames}", f"seed={seed}")
+        state = torch.load(
+            tmp_path / out / "checkpoints" / f"ckpt_{frames:012d}.pt", weights_only=False
+        )
+        results.append((read_episodes(tmp_path / out), state["loss"]))
+    (ep_a, params_a), (ep_b, params_b), (_, params_c) = results
+    assert ep_a == ep_b
+    for key, value in params_a.items():
+        torch.testing.assert_close(value, params_b[key], rtol=0, atol=0)
+    assert any(
+        not torch.equal(v, params_c[k]) for k, v in params_a.items() if v.is_floating_point()
+    )
+
+
+def test_env_rollouts_are_reproducible_per_seed():
+    """Peg insertion randomises hole poses: the same seed repeats them, another does not."""
+
+    def holes(seed):
+        env = make_env("peg_insertion", "impedance", num_envs=4, seed=seed).base_env
+        env.reset()
+        return np.stack([d.mocap_pos.copy() for d in env.datas])
+
+    np.testing.assert_array_equal(holes(3), holes(3))
+    assert not np.array_equal(holes(3), holes(4))
