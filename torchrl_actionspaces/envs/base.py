@@ -235,8 +235,22 @@ class ArmTaskEnv(EnvBase):
             device=self.device,
         )
 
-    def _output(self, with_reward: bool) -> TensorDictBase:
+    def raw_output(self) -> dict[str, np.ndarray]:
+        """Every world's observation, metric, reward summed since the last output (then
+        reset), `finished` and `unstable` flags, as arrays with a leading num_envs axis."""
         self._refresh_kinematics(velocities=True)
+        out = {
+            "observation": self._observation(),
+            "metric": self._metric(),
+            "reward": self._reward_sum.copy(),
+            "finished": self._finished.copy(),
+            "unstable": self._unstable.copy(),
+        }
+        self._reward_sum[:] = 0.0
+        return out
+
+    def _output(self, with_reward: bool) -> TensorDictBase:
+        raw = self.raw_output()
         n = self.num_envs
 
         def tensor(x: np.ndarray) -> torch.Tensor:
@@ -244,20 +258,19 @@ class ArmTaskEnv(EnvBase):
                 np.asarray(x, dtype=np.float32).reshape(n, -1), device=self.device
             )
 
-        finished = torch.as_tensor(self._finished.copy(), device=self.device).view(n, 1)
+        finished = torch.as_tensor(raw["finished"], device=self.device).view(n, 1)
         out = {
-            "observation": tensor(self._observation()),
+            "observation": tensor(raw["observation"]),
             "q": tensor(self._qpos[:, :NUM_JOINTS]),
             "qdot": tensor(self._qvel[:, :NUM_JOINTS]),
-            "metric": tensor(self._metric()),
-            "unstable": torch.as_tensor(self._unstable.copy(), device=self.device).view(n, 1),
+            "metric": tensor(raw["metric"]),
+            "unstable": torch.as_tensor(raw["unstable"], device=self.device).view(n, 1),
             "done": finished,
             "terminated": torch.zeros_like(finished),
             "truncated": finished.clone(),
         }
         if with_reward:
-            out["reward"] = tensor(self._reward_sum)
-            self._reward_sum[:] = 0.0
+            out["reward"] = tensor(raw["reward"])
         return TensorDict(out, batch_size=self.batch_size, device=self.device)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -273,24 +286,27 @@ class ArmTaskEnv(EnvBase):
         self.substep(torque)
         return self._output(with_reward=True)
 
-    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        mask = None if tensordict is None else tensordict.get("_reset", None)
-        if mask is None:
-            indices = range(self.num_envs)
-        else:
-            indices = np.flatnonzero(mask.reshape(self.num_envs).cpu().numpy())
-        for i in indices:
+    def reset_worlds(self, indices) -> None:
+        """Put the worlds `indices` at a fresh start state (task distribution, self.rng)."""
+        index = np.asarray(list(indices), dtype=np.int64)
+        for i in index:
             d = self.datas[i]
             mujoco.mj_resetData(self.model, d)
             self._initial_state(int(i), d)
             mujoco.mj_forward(self.model, d)
             self._qpos[i] = d.qpos
             self._qvel[i] = d.qvel
-        index = np.asarray(list(indices), dtype=np.int64)
         self._substep_count[index] = 0
         self._reward_sum[index] = 0.0
         self._finished[index] = False
         self._unstable[index] = False
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        mask = None if tensordict is None else tensordict.get("_reset", None)
+        if mask is None:
+            self.reset_worlds(range(self.num_envs))
+        else:
+            self.reset_worlds(np.flatnonzero(mask.reshape(self.num_envs).cpu().numpy()))
         return self._output(with_reward=False)
 
     def _set_seed(self, seed: int | None) -> None:

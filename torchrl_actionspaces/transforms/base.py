@@ -227,17 +227,21 @@ class ControllerTransform(Transform):
             self._bind_to(base)
         return base
 
+    def run_substeps(self, base: ArmTaskEnv, action: np.ndarray) -> np.ndarray:
+        """One policy step on the base env's raw arrays: the setpoint from `action` and
+        the state now, the first `substeps - 1` substeps run; returns the torque of the
+        last substep, which the caller applies."""
+        q, qdot = base.qpos[:, :NUM_JOINTS], base.qvel[:, :NUM_JOINTS]
+        setpoint = self.setpoint_from(action, q, qdot)
+        for _ in range(self.substeps - 1):
+            base.substep(self.torque(setpoint, q, qdot))
+        return self.torque(setpoint, q, qdot)
+
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         base = self._base_env()
         action = tensordict.get("action")
         check_float(action, f"{type(self).__name__} action")
-        action = action.detach().cpu().numpy()
-        setpoint = self.setpoint_from(action, base.qpos[:, :NUM_JOINTS], base.qvel[:, :NUM_JOINTS])
-        for _ in range(self.substeps - 1):
-            base.substep(
-                self.torque(setpoint, base.qpos[:, :NUM_JOINTS], base.qvel[:, :NUM_JOINTS])
-            )
-        torque = self.torque(setpoint, base.qpos[:, :NUM_JOINTS], base.qvel[:, :NUM_JOINTS])
+        torque = self.run_substeps(base, action.detach().cpu().numpy())
         tensordict.set("action", torch.as_tensor(torque, dtype=torch.float32, device=base.device))
         return tensordict
 

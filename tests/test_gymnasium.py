@@ -1,0 +1,44 @@
+"""The gymnasium interface runs the same env and controller code as make_env."""
+
+import gymnasium
+import numpy as np
+import pytest
+import torch
+from gymnasium.utils.env_checker import check_env
+from tensordict import TensorDict
+
+from torchrl_actionspaces import CONTROLLERS, TASKS, make_env
+from torchrl_actionspaces.gymnasium_envs import env_id
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+@pytest.mark.parametrize("controller", list(CONTROLLERS))
+def test_every_cell_is_registered_and_passes_the_checker(task, controller):
+    """gymnasium's checker (uniform random actions over the box) passes for every cell;
+    with SAC's bounds for torque, whose PPO box is meant for clipped Gaussian noise."""
+    algorithm = "sac" if controller == "torque" else None
+    env = gymnasium.make(env_id(task, controller), algorithm=algorithm)
+    check_env(env.unwrapped, skip_render_check=True)
+
+
+@pytest.mark.parametrize(("task", "controller"), [("hammer", "impedance"), ("pushing", "joint_pd")])
+def test_gymnasium_and_torchrl_envs_agree_step_for_step(task, controller):
+    """Same seed, same actions: identical observations, rewards and metrics, and the
+    episode ends by truncation after the task's number of policy steps."""
+    gym_env = gymnasium.make(env_id(task, controller)).unwrapped
+    trl_env = make_env(task, controller, num_envs=1, seed=0)
+    obs, info = gym_env.reset(seed=0)
+    td = trl_env.reset()
+    np.testing.assert_array_equal(obs, td["observation"][0].numpy())
+    rng = np.random.default_rng(0)
+    steps = trl_env.base_env.episode_substeps // 10
+    for k in range(steps):
+        action = rng.uniform(-1, 1, gym_env.action_space.shape) * gym_env.action_space.high
+        obs, reward, terminated, truncated, info = gym_env.step(action)
+        out = trl_env.step(TensorDict({"action": torch.as_tensor(action[None])}, batch_size=[1]))[
+            "next"
+        ]
+        np.testing.assert_allclose(obs, out["observation"][0].numpy(), rtol=1e-5, atol=1e-5)
+        assert reward == pytest.approx(out["reward"].item(), rel=1e-5, abs=1e-6)
+        assert info["metric"] == pytest.approx(out["metric"].item(), rel=1e-5, abs=1e-6)
+        assert not terminated and truncated == (k == steps - 1)

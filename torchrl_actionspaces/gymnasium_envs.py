@@ -1,0 +1,96 @@
+"""Gymnasium interface to the same tasks and controllers, for stable-baselines3, cleanrl
+and other gymnasium tools. Importing this module registers one id per cell:
+
+    import gymnasium, torchrl_actionspaces.gymnasium_envs
+    env = gymnasium.make("torchrl_actionspaces/Hammer-Impedance-v0")
+
+A step is one 10 Hz policy action run through the controller over 10 substeps, on the
+same base env and controller code as `make_env` (one world, raw arrays, no TensorDict).
+Episodes end by truncation at the task's time limit; `info` carries the task `metric`
+and the `unstable` flag.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+
+from torchrl_actionspaces.defaults import controller_defaults
+from torchrl_actionspaces.envs import TASKS
+from torchrl_actionspaces.make import make_env
+from torchrl_actionspaces.transforms import CONTROLLERS
+
+TASK_NAMES = {"peg_insertion": "PegInsertion", "hammer": "Hammer", "pushing": "Pushing"}
+CONTROLLER_NAMES = {
+    "torque": "Torque",
+    "joint_pd": "JointPD",
+    "inverse_dynamics": "InverseDynamics",
+    "impedance": "Impedance",
+}
+
+
+def env_id(task: str, controller: str) -> str:
+    """The registered id of a cell, e.g. torchrl_actionspaces/Hammer-Impedance-v0."""
+    return f"torchrl_actionspaces/{TASK_NAMES[task]}-{CONTROLLER_NAMES[controller]}-v0"
+
+
+class ActionSpaceEnv(gymnasium.Env):
+    """One world of `task` driven through `controller`; settings as for `make_env`.
+
+    `algorithm` ("ppo" or "sac") applies that algorithm's controller defaults (action
+    bound, and for SAC with inverse dynamics scale and Kp) beneath `settings`; without
+    it the controller's own defaults (PPO's) apply. The PPO torque box (joint 1 up to
+    300 N m) is meant to be clipped Gaussian noise of std 2.2 N m: sampled uniformly it
+    spins the light wrist past the stability limit within a step.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        task: str,
+        controller: str,
+        seed: int | None = None,
+        algorithm: str | None = None,
+        **settings,
+    ) -> None:
+        if algorithm is not None:
+            settings = {**controller_defaults(controller, algorithm), **settings}
+        transformed = make_env(task, controller, num_envs=1, seed=seed, **settings)
+        self.base = transformed.base_env
+        self.controller = transformed.transform
+        size = self.base.observation_size
+        self.observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (size,), np.float32)
+        bound = self.controller.bound.astype(np.float32)
+        self.action_space = gymnasium.spaces.Box(-bound, bound, dtype=np.float32)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        if seed is not None:
+            self.base.set_seed(seed)
+        self.base.reset_worlds([0])
+        out = self.base.raw_output()
+        return out["observation"][0].astype(np.float32), {"metric": float(out["metric"][0])}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        action = np.asarray(action, dtype=np.float64).reshape(1, -1)
+        self.base.substep(self.controller.run_substeps(self.base, action))
+        out = self.base.raw_output()
+        info = {"metric": float(out["metric"][0]), "unstable": bool(out["unstable"][0])}
+        obs = out["observation"][0].astype(np.float32)
+        return obs, float(out["reward"][0]), False, bool(out["finished"][0]), info
+
+
+for _task in TASKS:
+    for _controller in CONTROLLERS:
+        if env_id(_task, _controller) not in gymnasium.registry:
+            gymnasium.register(
+                env_id(_task, _controller),
+                entry_point=ActionSpaceEnv,
+                kwargs={"task": _task, "controller": _controller},
+                disable_env_checker=False,
+            )
