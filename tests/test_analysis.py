@@ -1,0 +1,174 @@
+"""The analysis on synthetic run directories with known answers (SPEC sections 7, 10)."""
+
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from torchrl_actionspaces import analysis
+from torchrl_actionspaces.analysis import bootstrap_median_interval, find_runs, make_table
+
+STEP = 10_000  # environment steps between episode ends in the synthetic runs
+WINDOW = 10
+
+
+def write_run(
+    root: Path,
+    algorithm: str,
+    task: str,
+    controller: str,
+    seed: int,
+    scores: list[float],
+    *,
+    budget: int = 500_000,
+    complete: bool = True,
+    summary: bool = True,
+) -> Path:
+    """A run directory as a recipe leaves it: episodes.csv, summary.json (or config.yaml)."""
+    run_dir = root / algorithm / task / controller / f"seed{seed}"
+    run_dir.mkdir(parents=True)
+    end_steps = [(i + 1) * STEP for i in range(len(scores))]
+    rows = "".join(f"{s},{score},0.0\n" for s, score in zip(end_steps, scores, strict=True))
+    (run_dir / "episodes.csv").write_text("end_step,score,return\n" + rows)
+    info = {"algorithm": algorithm, "task": task, "controller": controller, "seed": seed}
+    settings = {"total_frames": budget, "window": WINDOW, "criterion": 0.8}
+    if summary:
+        frames = budget if complete else end_steps[-1]
+        info |= settings | {"frames": frames, "complete": complete, "steps_to_criterion": None}
+        (run_dir / "summary.json").write_text(json.dumps(info))
+    else:  # still running: only config.yaml and episodes.csv
+        (run_dir / "config.yaml").write_text(json.dumps(info | settings))
+    return run_dir
+
+
+def learns_after(k: int, n: int = 50) -> list[float]:
+    """Scores 0 for k episodes, then 1: the rolling score of WINDOW episodes first reaches
+    0.8 at episode k + 8, i.e. after (k + 8) * STEP steps."""
+    return [0.0] * k + [1.0] * (n - k)
+
+
+def png_size(path: Path) -> tuple[int, int]:
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR"
+    return struct.unpack(">II", data[16:24])
+
+
+def test_bootstrap_interval_known_cases():
+    """All seeds equal: a zero-width interval. [1, 2, 3]: a resample's median is 1 with
+    probability 7/27 (> 2.5%), so the interval is [1, 3]. +inf stays +inf. Seeded:
+    the same seed gives the same interval."""
+    assert bootstrap_median_interval(np.full(5, 120_000.0)) == (120_000.0, 120_000.0)
+    assert bootstrap_median_interval(np.array([1.0, 2.0, 3.0])) == (1.0, 3.0)
+    assert bootstrap_median_interval(np.array([1.0, np.inf, np.inf])) == (1.0, np.inf)
+    values = np.array([3.0, 9.0, 1.0, 4.0, 7.0, 2.0, 8.0])
+    low, high = bootstrap_median_interval(values, seed=3)
+    assert (low, high) == bootstrap_median_interval(values, seed=3)
+    assert 1.0 <= low < np.median(values) < high <= 9.0
+
+
+def test_table_steps_medians_intervals_and_not_reached(tmp_path):
+    """Steps to criterion are recomputed from episodes.csv; cells show the median, its
+    interval and the seed count; a median that is not reached reads 'not reached within N'
+    with N the smallest budget; a run that never reached counts as +infinity."""
+    for seed, k in enumerate([10, 20, 30]):  # reached at 180k, 280k, 380k
+        write_run(tmp_path, "ppo", "hammer", "impedance", seed, learns_after(k))
+        write_run(tmp_path, "ppo", "hammer", "joint_pd", seed, learns_after(10))  # all 180k
+    for seed, budget in enumerate([500_000, 400_000, 500_000]):  # one of three reaches
+        scores = learns_after(5) if seed == 0 else [0.0] * 40
+        write_run(tmp_path, "ppo", "hammer", "torque", seed, scores, budget=budget)
+    # two of three reach (at 130k and 230k): the median is finite, the interval open above
+    for seed, scores in enumerate([learns_after(5), learns_after(15), [0.5] * 40]):
+        write_run(tmp_path, "ppo", "hammer", "inverse_dynamics", seed, scores)
+    runs, unreadable = find_runs([tmp_path])
+    assert len(runs) == 12 and not unreadable
+    reached = {run.name: run.steps_to_criterion for run in runs}
+    assert reached["ppo/hammer/impedance/seed1"] == 280_000
+    assert reached["ppo/hammer/torque/seed1"] is None
+
+    table = make_table(runs)
+    cells = table.cells
+    assert table.controllers == ["impedance", "inverse_dynamics", "joint_pd", "torque"]
+    assert cells["ppo", "hammer", "impedance"].median == 280_000
+    assert cells["ppo", "hammer", "impedance"].text() == "0.28 [0.18, 0.38] (3)"
+    assert cells["ppo", "hammer", "joint_pd"].text() == "0.18 [0.18, 0.18] (3)"
+    assert cells["ppo", "hammer", "inverse_dynamics"].text() == "0.23 [0.13, ∞] (3)"
+    assert cells["ppo", "hammer", "torque"].median == np.inf
+    assert cells["ppo", "hammer", "torque"].text() == "not reached within 0.4 (3)"
+    assert table.notes == []
+
+
+def test_missing_and_incomplete_runs_are_reported_not_dropped(tmp_path):
+    """Expected runs that are absent are listed as missing (a cell with none reads '-');
+    an incomplete run counts only if it has already reached the criterion; a directory
+    that cannot be read is listed too; table.md carries the list."""
+    write_run(tmp_path, "ppo", "hammer", "impedance", 0, learns_after(10))
+    write_run(tmp_path, "ppo", "hammer", "impedance", 1, learns_after(20), complete=False)
+    write_run(tmp_path, "ppo", "hammer", "torque", 0, [0.0] * 20, summary=False)  # running
+    write_run(tmp_path, "ppo", "hammer", "torque", 1, [0.0] * 40)
+    broken = tmp_path / "ppo" / "hammer" / "joint_pd" / "seed0"
+    broken.mkdir(parents=True)
+    (broken / "episodes.csv").write_text("end_step,score,return\n")  # no summary, no config
+
+    out = tmp_path / "analysis"
+    table = analysis.analyze(
+        [tmp_path], out, controllers=["impedance", "joint_pd", "torque"], seeds=[0, 1, 2]
+    )
+    cells = table.cells
+    assert cells["ppo", "hammer", "impedance"].values == [180_000, 280_000]  # incomplete counted
+    assert cells["ppo", "hammer", "torque"].values == [np.inf]  # the running one is not
+    assert cells["ppo", "hammer", "joint_pd"].text() == "-"
+    md = (out / "table.md").read_text()
+    for note in [
+        "missing: ppo/hammer/impedance/seed2",
+        "missing: ppo/hammer/joint_pd/seed1",
+        "missing: ppo/hammer/torque/seed2",
+        "incomplete (counted, reached at 0.28M): ppo/hammer/impedance/seed1",
+        "incomplete (not counted): ppo/hammer/torque/seed0 at 0.2M of 0.5M steps",
+        f"unreadable, ignored: {broken}",
+    ]:
+        assert note in md
+    assert "| PPO, hammering | 0.23 [0.18, 0.28] (2) | - | not reached within 0.5 (1) |" in md
+
+
+def test_files_written_and_curves_are_a_sensible_image(tmp_path, capsys):
+    """The command line writes table.md, table.tex, curves.png (a valid PNG of a sensible
+    size) and curves.pdf for two algorithms x two tasks, and prints the table."""
+    runs_dir = tmp_path / "runs"
+    for algorithm in ("ppo", "sac"):
+        for task in ("hammer", "pushing"):
+            for controller in ("impedance", "torque"):
+                for seed in (0, 1):
+                    scores = (
+                        learns_after(10 + 10 * seed) if controller == "impedance" else [0.1] * 50
+                    )
+                    write_run(runs_dir, algorithm, task, controller, seed, scores)
+    out = tmp_path / "out"
+    assert analysis.main([str(runs_dir), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "| SAC, pushing | 0.23 [0.18, 0.28] (2) | not reached within 0.5 (2) |" in printed
+    tex = (out / "table.tex").read_text()
+    assert r"\begin{tabular}{lcc}" in tex and "PPO, hammering & 0.23 [0.18, 0.28] (2)" in tex
+    width, height = png_size(out / "curves.png")
+    assert 600 <= width <= 3000 and 400 <= height <= 3000
+    assert (out / "curves.pdf").read_bytes()[:4] == b"%PDF"
+
+
+def test_curve_band_is_the_median_and_quartiles_over_seeds(tmp_path):
+    """Two seeds with constant scores 0.2 and 0.6: the median curve is 0.4, the quartiles
+    0.3 and 0.5, defined only from the first full window to the last episode."""
+    write_run(tmp_path, "ppo", "hammer", "impedance", 0, [0.2] * 30)
+    write_run(tmp_path, "ppo", "hammer", "impedance", 1, [0.6] * 30)
+    runs, _ = find_runs([tmp_path])
+    grid = np.array([0.0, 50_000, 100_000, 200_000, 300_000, 400_000])
+    median, low, high = analysis.curve_band(runs, grid)
+    np.testing.assert_allclose(median[2:5], 0.4)
+    np.testing.assert_allclose(low[2:5], 0.3)
+    np.testing.assert_allclose(high[2:5], 0.5)
+    assert np.isnan(median[[0, 1, 5]]).all()
+
+
+def test_nothing_found_is_an_error(tmp_path):
+    with pytest.raises(SystemExit):
+        analysis.main([str(tmp_path), "--out", str(tmp_path / "out")])

@@ -1,0 +1,467 @@
+"""The comparison's results: the steps-to-criterion table and the learning curves.
+
+    python -m torchrl_actionspaces.analysis runs/study --out runs/study/analysis
+
+Finds run directories (summary.json and/or episodes.csv) anywhere under the given paths
+and writes `table.md` and `table.tex` (rows algorithm x task, columns the four
+controllers; millions of environment steps to criterion: median over seeds, a 95%
+bootstrap interval of the median, the number of seeds) and `curves.png` / `curves.pdf`
+(rolling task score against environment steps; median over seeds with an interquartile
+band; the legend gives each controller's number of seeds). A run that never reached the
+criterion counts as +infinity; a cell whose median is infinite reads "not reached within
+N" (N: its smallest budget, millions of steps), the paper's '*'. Expected runs that are
+missing or incomplete are listed, not dropped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+import yaml
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from torchrl_actionspaces.defaults import ALGORITHMS  # noqa: E402
+from torchrl_actionspaces.envs import TASKS  # noqa: E402
+from torchrl_actionspaces.measure import steps_to_criterion  # noqa: E402
+from torchrl_actionspaces.sweep import CONTROLLER_ORDER, parse_list, parse_seeds  # noqa: E402
+from torchrl_actionspaces.transforms import CONTROLLERS  # noqa: E402
+
+CONTROLLER_LABELS = {
+    "impedance": "impedance",
+    "inverse_dynamics": "inverse dynamics",
+    "joint_pd": "joint PD",
+    "torque": "torque",
+}
+TASK_ORDER = ("peg_insertion", "hammer", "pushing")
+TASK_LABELS = {"peg_insertion": "peg insertion", "hammer": "hammering", "pushing": "pushing"}
+COLORS = {"impedance": "C0", "inverse_dynamics": "C1", "joint_pd": "C2", "torque": "C3"}
+BOOTSTRAP_RESAMPLES = 10_000
+GRID_POINTS = 300
+
+
+@dataclass
+class RunResult:
+    """One run directory as the analysis sees it."""
+
+    path: Path
+    algorithm: str
+    task: str
+    controller: str
+    seed: int
+    budget: int  # total_frames asked for
+    frames: int  # steps done (at least)
+    complete: bool
+    window: int
+    criterion: float
+    end_steps: np.ndarray
+    scores: np.ndarray
+    steps_to_criterion: int | None
+
+    @property
+    def key(self) -> tuple[str, str, str, int]:
+        return (self.algorithm, self.task, self.controller, self.seed)
+
+    @property
+    def name(self) -> str:
+        return f"{self.algorithm}/{self.task}/{self.controller}/seed{self.seed}"
+
+    def rolling(self) -> tuple[np.ndarray, np.ndarray]:
+        """(end step, mean score of the last `window` episodes), from the first full window."""
+        if len(self.scores) < self.window:
+            return np.empty(0), np.empty(0)
+        cumulative = np.concatenate([[0.0], np.cumsum(self.scores)])
+        rolling = (cumulative[self.window :] - cumulative[: -self.window]) / self.window
+        return self.end_steps[self.window - 1 :], rolling
+
+
+def read_episodes(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """end_step and score columns of an episodes.csv (empty arrays when there is none)."""
+    if not path.exists():
+        return np.empty(0, dtype=np.int64), np.empty(0)
+    with open(path) as f:
+        header = f.readline().strip().split(",")
+        rows = [line.split(",") for line in f if line.strip()]
+    step, score = header.index("end_step"), header.index("score")
+    return (
+        np.array([int(row[step]) for row in rows], dtype=np.int64),
+        np.array([float(row[score]) for row in rows], dtype=np.float64),
+    )
+
+
+def load_run(run_dir: Path) -> RunResult:
+    """A run from its summary.json, or (still running or killed) config.yaml + episodes.csv."""
+    end_steps, scores = read_episodes(run_dir / "episodes.csv")
+    summary_path = run_dir / "summary.json"
+    if summary_path.exists():
+        info = json.loads(summary_path.read_text())
+        if len(end_steps):  # a relaunched run has moved on since its last summary
+            info["frames"] = max(int(info["frames"]), int(end_steps[-1]))
+    else:
+        with open(run_dir / "config.yaml") as f:
+            info = yaml.safe_load(f)
+        info.update(
+            frames=int(end_steps[-1]) if len(end_steps) else 0,
+            complete=False,
+            steps_to_criterion=None,
+        )
+    window, criterion = int(info.get("window", 100)), float(info.get("criterion", 0.8))
+    reached = (
+        steps_to_criterion(end_steps, scores, window=window, criterion=criterion)
+        if len(scores)
+        else info["steps_to_criterion"]
+    )
+    return RunResult(
+        path=run_dir,
+        algorithm=info["algorithm"],
+        task=info["task"],
+        controller=info["controller"],
+        seed=int(info["seed"]),
+        budget=int(info["total_frames"]),
+        frames=int(info["frames"]),
+        complete=bool(info["complete"]),
+        window=window,
+        criterion=criterion,
+        end_steps=end_steps,
+        scores=scores,
+        steps_to_criterion=reached,
+    )
+
+
+def find_runs(paths: list[Path]) -> tuple[list[RunResult], list[str]]:
+    """Every run directory (one holding summary.json or episodes.csv) under `paths`, and a
+    note for each that could not be read."""
+    dirs: set[Path] = set()
+    for path in paths:
+        if not path.exists():
+            raise FileNotFoundError(f"{path} does not exist")
+        for name in ("summary.json", "episodes.csv"):
+            if (path / name).exists():
+                dirs.add(path.resolve())
+            dirs.update(p.parent.resolve() for p in path.rglob(name))
+    runs, unreadable = [], []
+    for run_dir in sorted(dirs):
+        try:
+            runs.append(load_run(run_dir))
+        except (OSError, KeyError, ValueError, yaml.YAMLError) as error:
+            unreadable.append(f"unreadable, ignored: {run_dir} ({type(error).__name__}: {error})")
+    return runs, unreadable
+
+
+# --- the table ---------------------------------------------------------------------------
+def bootstrap_median_interval(
+    values: np.ndarray, *, resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0, level: float = 0.95
+) -> tuple[float, float]:
+    """Percentile-bootstrap interval of the median of `values` (which may hold +inf):
+    the (1-level)/2 and (1+level)/2 quantiles of the medians of `resamples` resamples
+    with replacement, as order statistics (lower and higher), so +inf stays exact."""
+    values = np.asarray(values, dtype=np.float64)
+    rng = np.random.default_rng(seed)
+    medians = np.median(values[rng.integers(0, len(values), (resamples, len(values)))], axis=1)
+    tail = (1 - level) / 2
+    return (
+        float(np.quantile(medians, tail, method="lower")),
+        float(np.quantile(medians, 1 - tail, method="higher")),
+    )
+
+
+@dataclass
+class Cell:
+    """Steps to criterion of one algorithm x task x controller over its seeds."""
+
+    values: list[float] = field(default_factory=list)  # +inf: not reached
+    seeds: list[int] = field(default_factory=list)
+    budget: int | None = None  # smallest budget of the runs counted
+    median: float | None = None
+    interval: tuple[float, float] | None = None
+
+    def text(self, infinity: str = "∞") -> str:
+        if not self.values:
+            return "-"
+        n = len(self.values)
+        if np.isinf(self.median):
+            return f"not reached within {self.budget / 1e6:g} ({n})"
+        low, high = (infinity if np.isinf(v) else f"{v / 1e6:.2f}" for v in self.interval)
+        return f"{self.median / 1e6:.2f} [{low}, {high}] ({n})"
+
+
+@dataclass
+class Table:
+    """The results table and what the data lacked."""
+
+    algorithms: list[str]
+    tasks: list[str]
+    controllers: list[str]
+    seeds: list[int]
+    cells: dict[tuple[str, str, str], Cell]
+    notes: list[str]  # missing / incomplete / duplicate / ignored runs
+
+
+def make_table(
+    runs: list[RunResult],
+    algorithms: list[str] | None = None,
+    tasks: list[str] | None = None,
+    controllers: list[str] | None = None,
+    seeds: list[int] | None = None,
+    *,
+    bootstrap_seed: int = 0,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    notes: list[str] = (),
+) -> Table:
+    """Aggregate `runs` over the expected algorithms x tasks x controllers x seeds (each
+    default: what was found). A complete run counts (+inf if it never reached); an
+    incomplete one counts only once it has reached the criterion (that value is final)."""
+
+    def found(attribute: str, order: tuple) -> list:
+        values = {getattr(run, attribute) for run in runs}
+        return [v for v in order if v in values] + sorted(values - set(order))
+
+    algorithms = algorithms or found("algorithm", ALGORITHMS)
+    tasks = tasks or found("task", TASK_ORDER)
+    controllers = controllers or found("controller", CONTROLLER_ORDER)
+    seeds = seeds if seeds is not None else sorted({run.seed for run in runs})
+    if not (algorithms and tasks and controllers):
+        raise ValueError("no runs found and none expected")
+    by_key: dict[tuple[str, str, str, int], RunResult] = {}
+    notes = list(notes)
+    for run in runs:
+        if run.algorithm not in algorithms or run.task not in tasks:
+            notes.append(f"not expected, ignored: {run.name} ({run.path})")
+        elif run.controller not in controllers or run.seed not in seeds:
+            notes.append(f"not expected, ignored: {run.name} ({run.path})")
+        elif run.key in by_key:
+            kept = max(run, by_key[run.key], key=lambda r: r.frames)
+            other = run if kept is by_key[run.key] else by_key[run.key]
+            notes.append(f"duplicate: {run.name} in {run.path} and {other.path}; kept {kept.path}")
+            by_key[run.key] = kept
+        else:
+            by_key[run.key] = run
+    cells = {}
+    for algorithm in algorithms:
+        for task in tasks:
+            for controller in controllers:
+                cell = Cell()
+                for seed in seeds:
+                    run = by_key.get((algorithm, task, controller, seed))
+                    name = f"{algorithm}/{task}/{controller}/seed{seed}"
+                    if run is None:
+                        notes.append(f"missing: {name}")
+                        continue
+                    reached = run.steps_to_criterion
+                    if not run.complete:
+                        status = (
+                            f"counted, reached at {reached / 1e6:.3g}M"
+                            if reached is not None
+                            else "not counted"
+                        )
+                        notes.append(
+                            f"incomplete ({status}): {name} at {run.frames / 1e6:.3g}M of "
+                            f"{run.budget / 1e6:.3g}M steps ({run.path})"
+                        )
+                        if reached is None:
+                            continue
+                    cell.values.append(np.inf if reached is None else float(reached))
+                    cell.seeds.append(seed)
+                    cell.budget = min(run.budget, cell.budget or run.budget)
+                if cell.values:
+                    cell.median = float(np.median(cell.values))
+                    cell.interval = bootstrap_median_interval(
+                        np.array(cell.values), resamples=resamples, seed=bootstrap_seed
+                    )
+                cells[algorithm, task, controller] = cell
+    return Table(algorithms, tasks, controllers, seeds, cells, notes)
+
+
+def row_label(algorithm: str, task: str) -> str:
+    return f"{algorithm.upper()}, {TASK_LABELS.get(task, task)}"
+
+
+def table_markdown(table: Table) -> str:
+    """table.md: the table, how to read it, and the missing or incomplete runs."""
+    header = [""] + [CONTROLLER_LABELS.get(c, c) for c in table.controllers]
+    lines = [
+        "# Steps to success criterion (millions of environment steps)",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "---|" * len(header),
+    ]
+    for algorithm in table.algorithms:
+        for task in table.tasks:
+            cells = [table.cells[algorithm, task, c].text() for c in table.controllers]
+            lines.append(f"| {row_label(algorithm, task)} | " + " | ".join(cells) + " |")
+    seeds = ", ".join(map(str, table.seeds))
+    lines += [
+        "",
+        f"Median over seeds ({seeds}) [95% bootstrap interval of the median, "
+        f"{BOOTSTRAP_RESAMPLES} resamples] (number of seeds counted). A run that did not "
+        "reach the criterion (rolling score >= 0.8) counts as +infinity; 'not reached "
+        "within N': the median did not reach it within N million steps (the paper's '*'); "
+        "'-': no run.",
+        "",
+        "## Missing or incomplete runs",
+        "",
+    ]
+    lines += [f"- {note}" for note in table.notes] or ["None: every expected run is complete."]
+    return "\n".join(lines) + "\n"
+
+
+def table_latex(table: Table) -> str:
+    """table.tex: a tabular of the same table (needs only the LaTeX core)."""
+
+    def escape(text: str) -> str:
+        return text.replace("_", r"\_").replace("∞", r"$\infty$")
+
+    columns = "l" + "c" * len(table.controllers)
+    header = " & ".join(["", *(CONTROLLER_LABELS.get(c, c) for c in table.controllers)])
+    lines = [
+        "% Steps to success criterion (millions of environment steps): median over seeds",
+        "% [95% bootstrap interval of the median] (number of seeds).",
+        f"\\begin{{tabular}}{{{columns}}}",
+        r"\hline",
+        header + r" \\",
+        r"\hline",
+    ]
+    for algorithm in table.algorithms:
+        for task in table.tasks:
+            cells = [escape(table.cells[algorithm, task, c].text()) for c in table.controllers]
+            lines.append(" & ".join([row_label(algorithm, task), *cells]) + r" \\")
+    lines += [r"\hline", r"\end{tabular}"]
+    return "\n".join(lines) + "\n"
+
+
+# --- the curves --------------------------------------------------------------------------
+def curve_band(
+    runs: list[RunResult], grid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Median, 25th and 75th percentile over `runs` of the rolling score on `grid` (NaN
+    where no run has a value: before its first full window or past its last episode)."""
+    curves = np.full((len(runs), len(grid)), np.nan)
+    for i, run in enumerate(runs):
+        steps, rolling = run.rolling()
+        if len(steps):
+            last = np.r_[steps[1:] != steps[:-1], True]  # the value after each step's episodes
+            curves[i] = np.interp(grid, steps[last], rolling[last], left=np.nan, right=np.nan)
+    covered = ~np.isnan(curves).all(axis=0)
+    median, low, high = (np.full(len(grid), np.nan) for _ in range(3))
+    if covered.any():
+        median[covered] = np.nanmedian(curves[:, covered], axis=0)
+        low[covered], high[covered] = np.nanpercentile(curves[:, covered], [25, 75], axis=0)
+    return median, low, high
+
+
+def plot_curves(table: Table, runs: list[RunResult], out: Path) -> list[Path]:
+    """curves.png and curves.pdf: one panel per algorithm x task, one colour per controller."""
+    kept = [
+        run
+        for run in runs
+        if run.algorithm in table.algorithms
+        and run.task in table.tasks
+        and run.controller in table.controllers
+        and run.seed in table.seeds
+    ]
+    rows, cols = len(table.algorithms), len(table.tasks)
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False, sharey=True
+    )
+    for (i, algorithm), (j, task) in itertools.product(
+        enumerate(table.algorithms), enumerate(table.tasks)
+    ):
+        ax = axes[i, j]
+        panel = [run for run in kept if run.algorithm == algorithm and run.task == task]
+        ax.set_title(row_label(algorithm, task))
+        ax.set_ylim(0, 1.05)
+        ax.grid(alpha=0.3)
+        if i == rows - 1:
+            ax.set_xlabel("environment steps (millions)")
+        if j == 0:
+            ax.set_ylabel("rolling task score")
+        if not panel:
+            ax.text(0.5, 0.5, "no runs", ha="center", va="center", transform=ax.transAxes)
+            continue
+        ax.axhline(panel[0].criterion, color="k", ls="--", lw=1, label="criterion")
+        grid = np.linspace(0, max(max(run.frames, run.budget) for run in panel), GRID_POINTS)
+        ax.set_xlim(0, grid[-1] / 1e6)
+        for controller in table.controllers:
+            group = [run for run in panel if run.controller == controller]
+            if not group:
+                continue
+            median, low, high = curve_band(group, grid)
+            color = COLORS.get(controller)
+            label = f"{CONTROLLER_LABELS.get(controller, controller)} ({len(group)})"
+            ax.plot(grid / 1e6, median, color=color, label=label)
+            ax.fill_between(grid / 1e6, low, high, color=color, alpha=0.25, lw=0)
+        ax.legend(fontsize="small", loc="lower right")
+    fig.tight_layout()
+    paths = [out / "curves.png", out / "curves.pdf"]
+    for path in paths:
+        fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return paths
+
+
+# --- command line ------------------------------------------------------------------------
+def analyze(
+    paths: list[Path],
+    out: Path,
+    algorithms: list[str] | None = None,
+    tasks: list[str] | None = None,
+    controllers: list[str] | None = None,
+    seeds: list[int] | None = None,
+    bootstrap_seed: int = 0,
+) -> Table:
+    """Find the runs under `paths`, write table.md, table.tex, curves.png, curves.pdf."""
+    runs, unreadable = find_runs(paths)
+    table = make_table(
+        runs, algorithms, tasks, controllers, seeds, bootstrap_seed=bootstrap_seed, notes=unreadable
+    )
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table.md").write_text(table_markdown(table))
+    (out / "table.tex").write_text(table_latex(table))
+    plot_curves(table, runs, out)
+    return table
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m torchrl_actionspaces.analysis",
+        description=__doc__.split("\n\n")[0],
+    )
+    parser.add_argument("run_dirs", nargs="+", type=Path, metavar="RUN_DIR")
+    parser.add_argument("--out", type=Path, required=True, help="where the files go")
+    expected = parser.add_argument_group(
+        "expected runs (as the sweep's options; default: what was found)"
+    )
+    expected.add_argument("--tasks")
+    expected.add_argument("--controllers")
+    expected.add_argument("--algorithms")
+    expected.add_argument("--seeds", help='"0,1,2" or "0-4"')
+    parser.add_argument("--bootstrap-seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    try:
+        table = analyze(
+            args.run_dirs,
+            args.out,
+            args.algorithms and parse_list(args.algorithms, ALGORITHMS, "algorithm"),
+            args.tasks and parse_list(args.tasks, tuple(TASKS), "task"),
+            args.controllers and parse_list(args.controllers, tuple(CONTROLLERS), "controller"),
+            parse_seeds(args.seeds) if args.seeds else None,
+            args.bootstrap_seed,
+        )
+    except (ValueError, FileNotFoundError) as error:
+        parser.error(str(error))
+    print(table_markdown(table))
+    for name in ("table.md", "table.tex", "curves.png", "curves.pdf"):
+        print(f"wrote {args.out / name}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

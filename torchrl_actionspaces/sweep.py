@@ -1,0 +1,439 @@
+"""The comparison as a sweep: tasks x controllers x algorithms x seeds, one recipe run each.
+
+    python -m torchrl_actionspaces.sweep --root runs/study                   # everything
+    python -m torchrl_actionspaces.sweep --tasks hammer --algorithms ppo --seeds 0 \
+        --total-frames 300000 --jobs 4 --root runs/demo
+    python -m torchrl_actionspaces.sweep --launcher slurm --partition cpu --root runs/study
+
+Each run lives in ROOT/<algorithm>/<task>/<controller>/seed<k> and is a plain recipe run
+(`recipes/ppo.py` or `recipes/sac.py`) with its output in `run.log` there. The sweep is
+idempotent: a run whose summary.json says "complete" (for at least the requested budget)
+is skipped, one with a checkpoint continues with resume=true, any other starts fresh.
+
+Launchers: `local` runs `--jobs` runs at a time as subprocesses; `slurm` submits one job
+array through submitit, each job requeued from its checkpoint when preempted or timed
+out; `--write-commands FILE` writes one command per line for `slurm/sweep.sbatch`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import submitit
+
+from torchrl_actionspaces.config import load_config
+from torchrl_actionspaces.defaults import ALGORITHMS
+from torchrl_actionspaces.envs import TASKS
+from torchrl_actionspaces.transforms import CONTROLLERS
+
+RECIPES = Path(__file__).resolve().parents[1] / "recipes"
+# The paper's order (its table's columns); the sweep starts the costliest first.
+CONTROLLER_ORDER = ("impedance", "inverse_dynamics", "joint_pd", "torque")
+LOG_NAME = "run.log"
+# Keys the sweep sets itself; an override of one of them would break the layout.
+RESERVED_KEYS = ("task", "controller", "seed", "total_frames", "output_dir", "resume")
+STOP_GRACE_S = 60.0  # how long a stopped run may take to checkpoint before it is killed
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One cell x seed of the sweep: which recipe run, where, for how many steps."""
+
+    algorithm: str
+    task: str
+    controller: str
+    seed: int
+    root: Path
+    total_frames: int
+    overrides: tuple[str, ...] = ()
+
+    @property
+    def name(self) -> str:
+        return f"{self.algorithm}/{self.task}/{self.controller}/seed{self.seed}"
+
+    @property
+    def run_dir(self) -> Path:
+        return self.root / self.name
+
+    def command(self, resume: bool) -> list[str]:
+        """The recipe command line (progress bar off; `overrides` may turn it back on)."""
+        return [
+            sys.executable,
+            str(RECIPES / f"{self.algorithm}.py"),
+            f"task={self.task}",
+            f"controller={self.controller}",
+            f"seed={self.seed}",
+            f"total_frames={self.total_frames}",
+            f"output_dir={self.run_dir}",
+            "progress=false",
+            *self.overrides,
+            f"resume={str(resume).lower()}",
+        ]
+
+    def summary(self) -> dict[str, Any] | None:
+        """The run's summary.json, or None when there is none (or it is unreadable)."""
+        try:
+            return json.loads((self.run_dir / "summary.json").read_text())
+        except (OSError, ValueError):
+            return None
+
+    def state(self) -> str:
+        """One of "complete" (nothing to do), "resume" (a checkpoint to go on from), "fresh"."""
+        summary = self.summary()
+        if summary and summary.get("complete") and summary["total_frames"] >= self.total_frames:
+            return "complete"
+        if any((self.run_dir / "checkpoints").glob("ckpt_*.pt")):
+            return "resume"
+        return "fresh"
+
+    def start(self, **popen: Any) -> subprocess.Popen:
+        """Start the recipe (resuming when there is a checkpoint), output appended to run.log."""
+        resume = self.state() == "resume"
+        command = self.command(resume)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        with open(self.run_dir / LOG_NAME, "a") as log:
+            log.write(f"# {time.strftime('%Y-%m-%d %H:%M:%S')} {shlex.join(command)}\n")
+            log.flush()
+            return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, **popen)
+
+    def outcome(self, returncode: int) -> str:
+        """One line on how a finished process left the run."""
+        summary = self.summary()
+        if returncode != 0 or summary is None:
+            return f"failed (exit code {returncode}), see {self.run_dir / LOG_NAME}"
+        if not summary["complete"]:
+            return f"stopped at {summary['frames']} of {summary['total_frames']} steps"
+        reached = summary["steps_to_criterion"]
+        result = "not reached" if reached is None else f"reached at {reached} steps"
+        return f"complete: criterion {result}, {summary['wall_time_s']:.0f} s"
+
+
+# --- planning ----------------------------------------------------------------------------
+def parse_list(text: str, valid: tuple[str, ...], what: str) -> list[str]:
+    """A comma-separated list of names, each one of `valid`."""
+    items = [item.strip() for item in text.split(",") if item.strip()]
+    unknown = [item for item in items if item not in valid]
+    if unknown or not items:
+        raise ValueError(
+            f"unknown {what} {', '.join(unknown) or '(none)'}; valid: {', '.join(valid)}"
+        )
+    return items
+
+
+def parse_seeds(text: str) -> list[int]:
+    """Seeds as "0,1,2" or a range "0-4"."""
+    seeds: list[int] = []
+    for item in text.split(","):
+        low, _, high = item.strip().partition("-")
+        seeds += range(int(low), int(high or low) + 1)
+    if not seeds or min(seeds) < 0:
+        raise ValueError(f"seeds must be non-negative integers, got {text!r}")
+    return sorted(set(seeds))
+
+
+def parse_frames(text: str | None, algorithms: list[str]) -> dict[str, int | None]:
+    """`--total-frames`: one number for every algorithm, or "ppo=1000000,sac=250000"."""
+    frames: dict[str, int | None] = dict.fromkeys(algorithms)
+    if text is None:
+        return frames
+    if "=" not in text:
+        return dict.fromkeys(algorithms, int(float(text)))
+    for item in text.split(","):
+        algorithm, _, value = item.partition("=")
+        parse_list(algorithm, ALGORITHMS, "algorithm")
+        frames[algorithm.strip()] = int(float(value))
+    return frames
+
+
+def split_overrides(overrides: list[str], algorithms: list[str]) -> dict[str, tuple[str, ...]]:
+    """Per-algorithm `key=value` overrides: plain ones go to every run, "sac:key=value"
+    only to that algorithm's runs."""
+    split: dict[str, list[str]] = {algorithm: [] for algorithm in algorithms}
+    for item in overrides:
+        prefix, sep, rest = item.partition(":")
+        targets = [prefix] if sep and prefix in ALGORITHMS else algorithms
+        override = rest if sep and prefix in ALGORITHMS else item
+        key = override.partition("=")[0]
+        if key in RESERVED_KEYS:
+            option = "--total-frames" if key == "total_frames" else "the sweep's options"
+            raise ValueError(f"{key} is set by the sweep; use {option}")
+        for algorithm in targets:
+            if algorithm in split:
+                split[algorithm].append(override)
+    return {algorithm: tuple(items) for algorithm, items in split.items()}
+
+
+def plan(
+    root: Path,
+    tasks: list[str],
+    controllers: list[str],
+    algorithms: list[str],
+    seeds: list[int],
+    frames: dict[str, int | None] | None = None,
+    overrides: list[str] = (),
+) -> list[RunSpec]:
+    """The sweep's runs. Overrides are checked against each recipe's config (an unknown key
+    raises ValueError before anything starts); a budget of None is the recipe's default."""
+    frames = frames or {}
+    per_algorithm = split_overrides(list(overrides), algorithms)
+    specs = []
+    for algorithm in algorithms:
+        cfg = load_config(RECIPES / f"{algorithm}.yaml", per_algorithm[algorithm])
+        total = frames.get(algorithm) or cfg["total_frames"]
+        if total <= 0:
+            raise ValueError(f"total frames must be positive, got {total}")
+        for task in tasks:
+            for controller in controllers:
+                for seed in seeds:
+                    specs.append(
+                        RunSpec(
+                            algorithm,
+                            task,
+                            controller,
+                            seed,
+                            root.resolve(),
+                            total,
+                            per_algorithm[algorithm],
+                        )
+                    )
+    return specs
+
+
+def pending(specs: list[RunSpec]) -> list[RunSpec]:
+    """Print what will be launched (fresh or resumed) and what is skipped; return the
+    runs to launch."""
+    todo = []
+    for spec in specs:
+        state = spec.state()
+        if state == "complete":
+            print(f"skip    {spec.name}: complete")
+        else:
+            print(f"{state:<7} {spec.name} ({spec.total_frames} steps)")
+            todo.append(spec)
+    print(f"{len(todo)} to launch, {len(specs) - len(todo)} complete")
+    return todo
+
+
+# --- local launcher ------------------------------------------------------------------------
+def stop(processes: list[subprocess.Popen], grace_s: float = STOP_GRACE_S) -> None:
+    """SIGTERM each live process (a run checkpoints and exits), kill any left after `grace_s`."""
+    for process in processes:
+        if process.poll() is None:
+            process.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + grace_s
+    for process in processes:
+        try:
+            process.wait(timeout=max(deadline - time.monotonic(), 0.1))
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
+def launch_local(specs: list[RunSpec], jobs: int, poll_s: float = 0.5) -> dict[str, int]:
+    """Run `specs` as subprocesses, `jobs` at a time; return each run's exit code by name.
+
+    Each run gets its own session, so a Ctrl-C reaches only this launcher, which then
+    stops every running run (checkpoint and exit, resumable by the next sweep)."""
+    if jobs < 1:
+        raise ValueError(f"jobs must be positive, got {jobs}")
+    queue = list(specs)
+    running: dict[str, tuple[RunSpec, subprocess.Popen, float]] = {}
+    codes: dict[str, int] = {}
+    try:
+        while queue or running:
+            while queue and len(running) < jobs:
+                spec = queue.pop(0)
+                resume = spec.state() == "resume"
+                running[spec.name] = (spec, spec.start(start_new_session=True), time.monotonic())
+                print(f"started  {spec.name}{' (resume)' if resume else ''}", flush=True)
+            time.sleep(poll_s)
+            for name, (spec, process, tic) in list(running.items()):
+                if process.poll() is not None:
+                    del running[name]
+                    codes[name] = process.returncode
+                    outcome = spec.outcome(process.returncode)
+                    elapsed = time.monotonic() - tic
+                    print(f"finished {name} after {elapsed:.0f} s: {outcome}", flush=True)
+    finally:
+        if running:
+            print(f"stopping {len(running)} runs (they checkpoint; run the sweep again to resume)")
+            stop([process for _, process, _ in running.values()])
+    return codes
+
+
+# --- slurm launcher (submitit) -------------------------------------------------------------
+class RunJob(submitit.helpers.Checkpointable):
+    """A submitit job running one recipe run as a subprocess.
+
+    On preemption or timeout submitit calls `checkpoint`: the run is told to stop (SIGTERM:
+    it writes a checkpoint and exits), and the same run is requeued; the requeued job
+    finds the checkpoint and continues with resume=true. A Slurm SIGTERM reaches every
+    process of the job, the recipe included, so the job does not send a second one."""
+
+    def __init__(self) -> None:
+        self._process: subprocess.Popen | None = None
+        self._signalled = False
+
+    def __call__(self, spec: RunSpec) -> dict[str, Any]:
+        if spec.state() != "complete":
+
+            def note_sigterm(signum, frame):
+                self._signalled = True
+
+            signal.signal(signal.SIGTERM, note_sigterm)
+            # submitit's preemption signal (USR2) is for this process, not for the recipe.
+            self._process = spec.start(
+                preexec_fn=lambda: signal.signal(signal.SIGUSR2, signal.SIG_IGN)
+            )
+            while self._process.poll() is None:  # polling: a signal handler may wait too
+                time.sleep(1.0)
+            print(f"{spec.name}: {spec.outcome(self._process.returncode)}", flush=True)
+            if spec.state() != "complete":
+                raise RuntimeError(f"{spec.name} did not complete, see {spec.run_dir / LOG_NAME}")
+        return spec.summary()
+
+    def checkpoint(self, spec: RunSpec) -> submitit.helpers.DelayedSubmission:
+        process = self._process
+        if process is not None and process.poll() is None:
+            if not self._signalled:
+                process.send_signal(signal.SIGTERM)
+            deadline = time.monotonic() + STOP_GRACE_S
+            while process.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.2)
+            if process.poll() is None:
+                process.kill()
+        print(f"{spec.name}: requeued, will resume from {spec.run_dir / 'checkpoints'}", flush=True)
+        return submitit.helpers.DelayedSubmission(RunJob(), spec)
+
+
+def slurm_executor(
+    folder: Path,
+    *,
+    partition: str | None = None,
+    time_min: int = 360,
+    cpus: int = 1,
+    mem_gb: float = 4.0,
+    array_parallelism: int = 256,
+    max_requeues: int = 10,
+) -> submitit.AutoExecutor:
+    """A submitit executor for the Slurm cluster this runs on (submitit's logs in `folder`)."""
+    executor = submitit.AutoExecutor(
+        folder=folder, cluster="slurm", slurm_max_num_timeout=max_requeues
+    )
+    executor.update_parameters(
+        name="actionspaces",
+        timeout_min=time_min,
+        cpus_per_task=cpus,
+        mem_gb=mem_gb,
+        slurm_partition=partition,
+        slurm_array_parallelism=array_parallelism,
+    )
+    return executor
+
+
+def launch_submitit(specs: list[RunSpec], executor: submitit.Executor) -> list[submitit.Job]:
+    """Submit `specs` as one job array; return its jobs."""
+    jobs = executor.map_array(RunJob(), specs)
+    for spec, job in zip(specs, jobs, strict=True):
+        print(f"submitted {spec.name}: job {job.job_id}")
+    return jobs
+
+
+# --- command line ------------------------------------------------------------------------
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m torchrl_actionspaces.sweep",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("overrides", nargs="*", metavar="key=value", help="passed to every run")
+    parser.add_argument("--root", type=Path, default=Path("runs/study"), help="run directories")
+    parser.add_argument("--tasks", default=",".join(TASKS))
+    parser.add_argument("--controllers", default=",".join(CONTROLLER_ORDER))
+    parser.add_argument("--algorithms", default=",".join(ALGORITHMS))
+    parser.add_argument("--seeds", default="0-4", help='"0,1,2" or "0-4"')
+    parser.add_argument(
+        "--total-frames",
+        "--frames",
+        help='steps per run: N, or per algorithm "ppo=1000000,sac=250000" '
+        "(default: each recipe's config)",
+    )
+    parser.add_argument("--launcher", choices=("local", "slurm"), default="local")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count(), help="local: runs at once")
+    parser.add_argument("--dry-run", action="store_true", help="only print the plan")
+    parser.add_argument(
+        "--write-commands", type=Path, metavar="FILE", help="write the commands, launch nothing"
+    )
+    slurm = parser.add_argument_group("slurm launcher")
+    slurm.add_argument("--partition", help="default: the cluster's default partition")
+    slurm.add_argument("--time", type=int, default=360, help="minutes per job (then requeued)")
+    slurm.add_argument("--cpus", type=int, default=1, help="cpus per run")
+    slurm.add_argument("--mem", type=float, default=4.0, help="GB per run")
+    slurm.add_argument("--array-parallelism", type=int, default=256)
+    slurm.add_argument("--max-requeues", type=int, default=10, help="timeouts before giving up")
+    args = parser.parse_args(argv)
+
+    try:
+        algorithms = parse_list(args.algorithms, ALGORITHMS, "algorithm")
+        specs = plan(
+            args.root,
+            parse_list(args.tasks, tuple(TASKS), "task"),
+            parse_list(args.controllers, tuple(CONTROLLERS), "controller"),
+            algorithms,
+            parse_seeds(args.seeds),
+            parse_frames(args.total_frames, algorithms),
+            args.overrides,
+        )
+    except ValueError as error:
+        parser.error(str(error))
+    todo = pending(specs)
+    if args.write_commands:
+        lines = [shlex.join(spec.command(resume=False)) for spec in todo]
+        args.write_commands.write_text("".join(f"{line}\n" for line in lines))
+        print(f"wrote {len(lines)} commands to {args.write_commands}")
+        return 0
+    if args.dry_run:
+        for spec in todo:
+            print(shlex.join(spec.command(resume=spec.state() == "resume")))
+        return 0
+    if not todo:
+        return 0
+    if args.launcher == "slurm":
+        executor = slurm_executor(
+            args.root / "submitit" / "%j",
+            partition=args.partition,
+            time_min=args.time,
+            cpus=args.cpus,
+            mem_gb=args.mem,
+            array_parallelism=args.array_parallelism,
+            max_requeues=args.max_requeues,
+        )
+        launch_submitit(todo, executor)
+        return 0
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, interrupt)
+    try:
+        codes = launch_local(todo, args.jobs)
+    except KeyboardInterrupt:
+        return 130
+    failed = [name for name, code in codes.items() if code != 0]
+    if failed:
+        print(f"{len(failed)} runs failed: {', '.join(failed)}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
