@@ -27,9 +27,9 @@ from torchrl_actionspaces.robot import NUM_JOINTS, TORQUE_LIMIT_NM, scene_model
 SUBSTEP_DT_S = 0.01
 # MuJoCo's "Nan, Inf or huge value in QPOS/QVEL/QACC": it then resets the data to qpos0
 DIVERGENCE_WARNINGS = (
-    mujoco.mjtWarning.mjWARN_BADQPOS,
-    mujoco.mjtWarning.mjWARN_BADQVEL,
-    mujoco.mjtWarning.mjWARN_BADQACC,
+    int(mujoco.mjtWarning.mjWARN_BADQPOS),
+    int(mujoco.mjtWarning.mjWARN_BADQVEL),
+    int(mujoco.mjtWarning.mjWARN_BADQACC),
 )
 OBS_JOINT_SCALE = 10.0
 
@@ -80,6 +80,12 @@ class ArmTaskEnv(EnvBase):
         self.unstable_speed_rad_s = float(unstable_speed_rad_s)
         self.model = self._build_model(SUBSTEP_DT_S / physics_steps_per_substep)
         self.datas = [mujoco.MjData(self.model) for _ in range(num_envs)]
+        # per-world views into each MjData, made once (making them costs about as much
+        # as a physics step's Python overhead)
+        self._views = [
+            (d, d.ctrl, d.qpos, d.qvel, tuple(d.warning[w] for w in DIVERGENCE_WARNINGS))
+            for d in self.datas
+        ]
         self.torque_limit_nm = TORQUE_LIMIT_NM.copy()
         self._qpos = np.zeros((num_envs, self.model.nq))
         self._qvel = np.zeros((num_envs, self.model.nv))
@@ -145,21 +151,21 @@ class ArmTaskEnv(EnvBase):
         diverged = np.zeros(self.num_envs, dtype=bool)
         m = self.model
         for i in active:
-            d = self.datas[i]
-            d.ctrl[:] = torque[i]
+            d, ctrl, qpos, qvel, (bad_qpos, bad_qvel, bad_qacc) = self._views[i]
+            ctrl[:] = torque[i]
             for _ in range(self.physics_steps_per_substep):
                 mujoco.mj_step(m, d)
-            self._qpos[i] = d.qpos
-            self._qvel[i] = d.qvel
-            diverged[i] = any(d.warning[w].number > 0 for w in DIVERGENCE_WARNINGS)
+            self._qpos[i] = qpos
+            self._qvel[i] = qvel
+            diverged[i] = bad_qpos.number or bad_qvel.number or bad_qacc.number
         unstable = diverged | ~(np.isfinite(self._qpos).all(1) & np.isfinite(self._qvel).all(1))
         with np.errstate(invalid="ignore"):
             unstable |= ~(np.abs(self._qvel[:, :NUM_JOINTS]).max(1) <= self.unstable_speed_rad_s)
         unstable &= ~self._finished
         for i in np.flatnonzero(unstable):
             d = self.datas[i]
-            for w in DIVERGENCE_WARNINGS:
-                d.warning[w].number = 0
+            for warning in self._views[i][4]:
+                warning.number = 0
             d.qpos[:] = previous_qpos[i]
             d.qvel[:] = 0.0
             mujoco.mj_forward(m, d)
@@ -175,10 +181,12 @@ class ArmTaskEnv(EnvBase):
 
     # --- helpers for tasks -----------------------------------------------------------
     def _refresh_kinematics(self, velocities: bool) -> None:
+        """Body and site poses of the current state (and, with `velocities`, what
+        mj_objectVelocity needs): mj_step leaves them at the state before the step."""
         for d in self.datas:
             mujoco.mj_kinematics(self.model, d)
-            mujoco.mj_comPos(self.model, d)
             if velocities:
+                mujoco.mj_comPos(self.model, d)
                 mujoco.mj_comVel(self.model, d)
 
     def site_pos(self, site_id: int) -> np.ndarray:

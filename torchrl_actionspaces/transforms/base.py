@@ -131,6 +131,12 @@ class ControllerTransform(Transform):
         self.num_envs = num_envs
         self.gravity_on = bool(gravity)
         self.site_id = self.model.site(TOOL_SITES[tool]).id
+        # per-env views into each MjData, made once: creating them costs more than the
+        # MuJoCo calls that fill them
+        self._views = [
+            (d, d.qpos, d.qvel, d.site_xpos[self.site_id], d.site_xmat[self.site_id])
+            for d in self.datas
+        ]
         self.subtree_mass = subtree_mass(self.model)
         self.damping = self.model.dof_damping.copy()
         self.timestep_s = timestep_s
@@ -142,37 +148,42 @@ class ControllerTransform(Transform):
         n = q.shape[0]
         state = RobotState(q=q.copy(), qdot=qdot.copy())
         m = self.model
-        needs = self.needs
-        if "mass_matrix" in needs:
-            state.H = np.empty((n, NUM_JOINTS, NUM_JOINTS))
-        if "bias" in needs:
-            state.bias = np.empty((n, NUM_JOINTS))
-        if "gravity" in needs:
+        mass_matrix = "mass_matrix" in self.needs
+        bias = "bias" in self.needs
+        gravity = "gravity" in self.needs
+        jacobian = "jacobian" in self.needs
+        if gravity:
             state.gravity = np.zeros((n, NUM_JOINTS))
-        if "jacobian" in needs:
+            gravity = self.gravity_on
+        if not (mass_matrix or bias or gravity or jacobian):
+            return state
+        if mass_matrix:
+            state.H = np.empty((n, NUM_JOINTS, NUM_JOINTS))
+        if bias:
+            state.bias = np.empty((n, NUM_JOINTS))
+        if jacobian:
             state.J = np.empty((n, 6, NUM_JOINTS))
             state.x = np.empty((n, 3))
             state.R = np.empty((n, 3, 3))
-        for i in range(n):
-            d = self.datas[i]
-            d.qpos[:] = q[i]
-            d.qvel[:] = qdot[i]
+        for i, (d, qpos, qvel, site_xpos, site_xmat) in enumerate(self._views[:n]):
+            qpos[:] = q[i]
+            qvel[:] = qdot[i]
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
-            if state.H is not None:
+            if mass_matrix:
                 mujoco.mj_makeM(m, d)
                 mujoco.mj_fullM(m, d, state.H[i])
-            if state.bias is not None:
+            if bias:
                 mujoco.mj_comVel(m, d)
                 mujoco.mj_rne(m, d, 0, state.bias[i])
-            if state.gravity is not None and self.gravity_on:
-                d.qvel[:] = 0.0
+            if gravity:
+                qvel[:] = 0.0
                 mujoco.mj_comVel(m, d)
                 mujoco.mj_rne(m, d, 0, state.gravity[i])
-            if state.J is not None:
+            if jacobian:
                 mujoco.mj_jacSite(m, d, state.J[i, :3], state.J[i, 3:], self.site_id)
-                state.x[i] = d.site_xpos[self.site_id]
-                state.R[i] = d.site_xmat[self.site_id].reshape(3, 3)
+                state.x[i] = site_xpos
+                state.R[i] = site_xmat.reshape(3, 3)
         return state
 
     def inverse_dynamics(self, state: RobotState, qdd: np.ndarray) -> np.ndarray:

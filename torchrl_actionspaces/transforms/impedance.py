@@ -114,12 +114,21 @@ class ImpedanceController(ControllerTransform):
 
     def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
         J = state.J
+        Jt = np.swapaxes(J, 1, 2)
         xd = np.einsum("nij,nj->ni", J, state.qdot)
         xdd = self.stiffness * self.task_error(setpoint, state) + self.damping_gain * (
             setpoint[2] - xd
         )
-        JJt = J @ np.swapaxes(J, 1, 2) + self.pinv_damping * np.eye(6)
-        qdd_task = np.einsum("nji,nj->ni", J, np.linalg.solve(JJt, xdd[..., None])[..., 0])
-        null = np.eye(NUM_JOINTS) - np.linalg.pinv(J) @ J
-        qdd_null = -self.null_damping_s * np.einsum("nij,nj->ni", null, state.qdot)
-        return self.inverse_dynamics(state, qdd_task + qdd_null)
+        # J+ xdd with J+ = J^T (J J^T + 1e-6 I)^-1, and the null-space velocity
+        # (I - J# J) qdot = qdot - J^T (J J^T)^-1 J qdot, in one batched solve
+        JJt = J @ Jt
+        n = J.shape[0]
+        systems = np.concatenate([JJt + self.pinv_damping * np.eye(6), JJt])
+        rhs = np.concatenate([xdd, xd])[..., None]
+        try:
+            solved = np.linalg.solve(systems, rhs)[..., 0]
+        except np.linalg.LinAlgError:  # exactly singular J J^T: the least-squares answer
+            solved = (np.linalg.pinv(systems) @ rhs)[..., 0]
+        qdd_task = np.einsum("nij,nj->ni", Jt, solved[:n])
+        null_velocity = state.qdot - np.einsum("nij,nj->ni", Jt, solved[n:])
+        return self.inverse_dynamics(state, qdd_task - self.null_damping_s * null_velocity)
