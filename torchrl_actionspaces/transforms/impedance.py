@@ -24,7 +24,6 @@ from __future__ import annotations
 import numpy as np
 
 from torchrl_actionspaces.envs.base import ArmTaskEnv
-from torchrl_actionspaces.robot import NUM_JOINTS
 from torchrl_actionspaces.rotations import mat_to_rotvec, rotvec_to_mat
 from torchrl_actionspaces.transforms.base import ControllerTransform, RobotState
 
