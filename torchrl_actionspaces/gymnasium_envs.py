@@ -54,8 +54,10 @@ class ActionSpaceEnv(gymnasium.Env):
         controller: str,
         seed: int | None = None,
         algorithm: str | None = None,
+        render_mode: str | None = None,
         **settings,
     ) -> None:
+        self.render_mode = render_mode  # accepted for wrappers that pass one; no render()
         if algorithm is not None:
             settings = {**controller_defaults(controller, algorithm), **settings}
         transformed = make_env(task, controller, num_envs=1, seed=seed, **settings)

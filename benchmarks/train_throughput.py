@@ -1,0 +1,131 @@
+"""Training throughput: our PPO and SAC recipes against stable-baselines3, same machine.
+
+    pip install -e ".[bench]"
+    python benchmarks/train_throughput.py [--task hammer] [--controller impedance]
+
+Both sides train on the same task and controller (stable-baselines3 through the
+gymnasium interface, which runs the same env and controller code), with the paper's
+hyperparameters, one torch thread, in this process, alternating; prints the median
+environment steps per second over repeats and the ratio ours / stable-baselines3.
+stable-baselines3's SAC is the second version (twin target Q networks, no V network):
+the closest it has to the paper's first version.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import gymnasium
+import torch
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.env_util import make_vec_env
+from torch import nn
+
+import torchrl_actionspaces.gymnasium_envs as gym_envs
+
+RECIPES = Path(__file__).resolve().parents[1] / "recipes"
+
+
+def ours(algorithm: str, task: str, controller: str, frames: int) -> float:
+    """Environment steps/s of recipes/<algorithm>.py over `frames` steps (setup excluded
+    by timing a run of half the frames and subtracting)."""
+    spec = importlib.util.spec_from_file_location(algorithm, RECIPES / f"{algorithm}.py")
+    recipe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(recipe)
+
+    def wall(n: int) -> float:
+        with tempfile.TemporaryDirectory() as out:
+            start = time.perf_counter()
+            recipe.main(
+                [
+                    f"task={task}",
+                    f"controller={controller}",
+                    f"total_frames={n}",
+                    f"output_dir={out}",
+                    "logger.backend=none",
+                    "progress=false",
+                ]
+            )
+            return time.perf_counter() - start
+
+    return (frames - frames // 2) / (wall(frames) - wall(frames // 2))
+
+
+def sb3(algorithm: str, task: str, controller: str, frames: int) -> float:
+    """Environment steps/s of stable-baselines3 with the paper's hyperparameters."""
+    env_id = gym_envs.env_id(task, controller)
+    if algorithm == "ppo":
+        env = make_vec_env(env_id, n_envs=8, env_kwargs={"algorithm": "ppo"})
+        model = PPO(
+            "MlpPolicy",
+            env,
+            n_steps=256,
+            batch_size=512,
+            n_epochs=4,
+            learning_rate=2.5e-4,
+            gamma=1.0,
+            gae_lambda=0.95,
+            clip_range=0.2,
+            ent_coef=0.01,
+            vf_coef=0.5,
+            max_grad_norm=0.5,
+            device="cpu",
+            policy_kwargs={
+                "net_arch": {"pi": [64, 64], "vf": [64, 64]},
+                "activation_fn": nn.Tanh,
+                "log_std_init": 0.0,
+            },
+        )
+    else:
+        env = gymnasium.make(env_id, algorithm="sac")
+        model = SAC(
+            "MlpPolicy",
+            env,
+            learning_rate=3e-4,
+            buffer_size=50_000,
+            learning_starts=100,
+            batch_size=64,
+            tau=0.005,
+            gamma=0.99,
+            train_freq=1,
+            gradient_steps=1,
+            ent_coef="auto",
+            device="cpu",
+            policy_kwargs={"net_arch": [64, 64]},
+        )
+    start = time.perf_counter()
+    model.learn(total_timesteps=frames // 2)
+    half = time.perf_counter() - start
+    model.learn(total_timesteps=frames - frames // 2, reset_num_timesteps=False)
+    return (frames - frames // 2) / (time.perf_counter() - start - half)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", default="hammer")
+    parser.add_argument("--controller", default="impedance")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--ppo-frames", type=int, default=16384)
+    parser.add_argument("--sac-frames", type=int, default=3000)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    print(f"{args.task} x {args.controller}; medians of {args.repeats}; env steps/s")
+    print("| algorithm | ours | stable-baselines3 | ours / sb3 |")
+    print("|---|---|---|---|")
+    for algorithm, frames in (("ppo", args.ppo_frames), ("sac", args.sac_frames)):
+        a, b = [], []
+        for _ in range(args.repeats):
+            a.append(ours(algorithm, args.task, args.controller, frames))
+            b.append(sb3(algorithm, args.task, args.controller, frames))
+            torch.set_num_threads(1)
+        mine, theirs = statistics.median(a), statistics.median(b)
+        print(f"| {algorithm} | {mine:,.0f} | {theirs:,.0f} | {mine / theirs:.2f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
