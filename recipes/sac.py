@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import torch
@@ -69,7 +70,7 @@ def main(argv: list[str]) -> dict:
     # --- training loop -------------------------------------------------------------------
     remaining = cfg["total_frames"] - run.frames
     collector = Collector(
-        env if not cfg["num_collectors"] else [lambda: make_training_env(cfg, "sac")],
+        env if not cfg["num_collectors"] else partial(make_training_env, cfg, "sac"),
         actor,
         frames_per_batch=cfg["frames_per_batch"],
         total_frames=max(remaining, cfg["frames_per_batch"]),
@@ -77,6 +78,8 @@ def main(argv: list[str]) -> dict:
         num_collectors=cfg["num_collectors"] or None,
         auto_register_policy_transforms=False,
     )
+    if cfg["num_collectors"]:
+        collector.set_seed(cfg["seed"])  # a distinct env seed per worker process
     run.install_signal_handlers()
     run.progress()
     tic = time.monotonic()
