@@ -11,16 +11,14 @@ from __future__ import annotations
 
 import sys
 import time
-from functools import partial
 from pathlib import Path
 
 import torch
-from torchrl.collectors import Collector
 from torchrl.objectives.value import GAE
 
 from torchrl_actionspaces.algorithms.ppo import PaperPPOLoss, make_ppo_actor_critic
 from torchrl_actionspaces.config import load_config
-from torchrl_actionspaces.make import make_training_env
+from torchrl_actionspaces.make import make_collector, make_training_env
 from torchrl_actionspaces.runs import Run, seed_everything, stable_transitions
 
 
@@ -51,38 +49,23 @@ def main(argv: list[str]) -> dict:
     gae = GAE(gamma=cfg["gamma"], lmbda=cfg["gae_lambda"], value_network=critic)
     optim = torch.optim.Adam(loss.parameters(), lr=cfg["lr"], eps=1e-5)
 
-    # --- resume ------------------------------------------------------------------------
+    # --- resume, checkpoints ---------------------------------------------------------
+    components = {"loss": loss, "optim": optim, "env_transform": env.transform}
     if cfg["resume"]:
-        state = run.load_checkpoint()
-        loss.load_state_dict(state["loss"])
-        optim.load_state_dict(state["optim"])
-        env.transform.load_state_dict(state["env_transform"])
-
-    def checkpoint() -> None:
-        run.save_checkpoint(
-            {
-                "loss": loss.state_dict(),
-                "optim": optim.state_dict(),
-                "env_transform": env.transform.state_dict(),
-            }
-        )
+        run.resume(components)
 
     # --- training loop -------------------------------------------------------------------
-    remaining = cfg["total_frames"] - run.frames
-    collector = Collector(
-        env if not cfg["num_collectors"] else partial(make_training_env, cfg, "ppo"),
+    collector = make_collector(
+        cfg,
+        "ppo",
+        env,
         actor,
-        frames_per_batch=cfg["frames_per_batch"],
-        total_frames=max(remaining, cfg["frames_per_batch"]),
-        num_collectors=cfg["num_collectors"] or None,
-        auto_register_policy_transforms=False,
+        cfg["total_frames"] - run.frames,
     )
-    if cfg["num_collectors"]:
-        collector.set_seed(cfg["seed"])  # a distinct env seed per worker process
     run.install_signal_handlers()
     run.progress()
     tic = time.monotonic()
-    for batch in collector if remaining > 0 else []:
+    for batch in collector if run.frames < cfg["total_frames"] else []:
         fps = batch.numel() / (time.monotonic() - tic)
         run.record_batch(batch, fps)
         if cfg["timeout_terminal"]:
@@ -100,18 +83,12 @@ def main(argv: list[str]) -> dict:
         collector.update_policy_weights_()
         run.log({k: v.item() for k, v in losses.items() if v.numel() == 1})
         if run.checkpoint_due() or run.stop_requested or run.frames >= cfg["total_frames"]:
-            checkpoint()
+            run.save_checkpoint(components)
         if run.stop_requested or run.frames >= cfg["total_frames"]:
             break
         tic = time.monotonic()
     collector.shutdown()
-    summary = run.finish()
-    print(f"logs, checkpoints and summary.json in {run.dir}")
-    print(
-        f"steps to criterion: {summary['steps_to_criterion']}, "
-        f"final rolling score: {summary['final_rolling_metric']}"
-    )
-    return summary
+    return run.finish()
 
 
 if __name__ == "__main__":

@@ -11,18 +11,16 @@ from __future__ import annotations
 
 import sys
 import time
-from functools import partial
 from pathlib import Path
 
 import torch
-from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.objectives import SoftUpdate
 
 from torchrl_actionspaces.algorithms.sac import PaperSACLoss, make_sac_networks
 from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.defaults import default_reward_scale
-from torchrl_actionspaces.make import make_training_env
+from torchrl_actionspaces.make import make_collector, make_training_env
 from torchrl_actionspaces.runs import Run, seed_everything, stable_transitions
 
 
@@ -49,42 +47,25 @@ def main(argv: list[str]) -> dict:
         storage=LazyTensorStorage(cfg["buffer_size"]), batch_size=cfg["batch_size"]
     )
 
-    # --- resume ------------------------------------------------------------------------
+    # --- resume, checkpoints ---------------------------------------------------------
+    components = {"loss": loss, "optim": optim, "buffer": buffer, "env_transform": env.transform}
     if cfg["resume"]:
-        state = run.load_checkpoint()
-        loss.load_state_dict(state["loss"])
-        optim.load_state_dict(state["optim"])
-        buffer.load_state_dict(state["buffer"])
-        env.transform.load_state_dict(state["env_transform"])
-
-    def checkpoint() -> None:
-        run.save_checkpoint(
-            {
-                "loss": loss.state_dict(),
-                "optim": optim.state_dict(),
-                "buffer": buffer.state_dict(),
-                "env_transform": env.transform.state_dict(),
-            }
-        )
+        run.resume(components)
 
     # --- training loop -------------------------------------------------------------------
-    remaining = cfg["total_frames"] - run.frames
-    collector = Collector(
-        env if not cfg["num_collectors"] else partial(make_training_env, cfg, "sac"),
+    collector = make_collector(
+        cfg,
+        "sac",
+        env,
         actor,
-        frames_per_batch=cfg["frames_per_batch"],
-        total_frames=max(remaining, cfg["frames_per_batch"]),
+        cfg["total_frames"] - run.frames,
         init_random_frames=max(cfg["learning_starts"] - run.frames, 0),
-        num_collectors=cfg["num_collectors"] or None,
-        auto_register_policy_transforms=False,
     )
-    if cfg["num_collectors"]:
-        collector.set_seed(cfg["seed"])  # a distinct env seed per worker process
     run.install_signal_handlers()
     run.progress()
     tic = time.monotonic()
     losses = None
-    for batch in collector if remaining > 0 else []:
+    for batch in collector if run.frames < cfg["total_frames"] else []:
         fps = batch.numel() / (time.monotonic() - tic)
         run.record_batch(batch, fps)
         batch = batch.reshape(-1).exclude("loc", "scale")
@@ -106,18 +87,12 @@ def main(argv: list[str]) -> dict:
         if losses is not None and (run.frames % cfg["log_interval"] < batch.numel() or last):
             run.log({k: v.item() for k, v in losses.items() if v.numel() == 1})
         if run.checkpoint_due() or last:
-            checkpoint()
+            run.save_checkpoint(components)
         if last:
             break
         tic = time.monotonic()
     collector.shutdown()
-    summary = run.finish()
-    print(f"logs, checkpoints and summary.json in {run.dir}")
-    print(
-        f"steps to criterion: {summary['steps_to_criterion']}, "
-        f"final rolling score: {summary['final_rolling_metric']}"
-    )
-    return summary
+    return run.finish()
 
 
 if __name__ == "__main__":

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import inspect
+from functools import partial
 
 import torch
+from torchrl.collectors import Collector
 from torchrl.envs import RewardSum, TransformedEnv, VecNormV2
 
 from torchrl_actionspaces.defaults import controller_defaults
@@ -86,3 +88,23 @@ def make_training_env(cfg: dict, algorithm: str, num_envs: int | None = None) ->
     if cfg["obs_norm"]:
         env.append_transform(VecNormV2(in_keys=["observation"], reduce_batch_dims=True))
     return env
+
+
+def make_collector(
+    cfg: dict, algorithm: str, env: TransformedEnv, policy, total_frames: int, **kwargs
+) -> Collector:
+    """A TorchRL Collector for `total_frames` more steps: on `env` in this process, or with
+    `cfg["num_collectors"]` worker processes, each building its own env with its own seed."""
+    workers = cfg["num_collectors"]
+    collector = Collector(
+        partial(make_training_env, cfg, algorithm) if workers else env,
+        policy,
+        frames_per_batch=cfg["frames_per_batch"],
+        total_frames=max(total_frames, cfg["frames_per_batch"]),
+        num_collectors=workers or None,
+        auto_register_policy_transforms=False,
+        **kwargs,
+    )
+    if workers:
+        collector.set_seed(cfg["seed"])
+    return collector

@@ -136,12 +136,13 @@ class Run:
         """Checkpoint files, oldest first."""
         return sorted(self.checkpoint_dir.glob("ckpt_*.pt"))
 
-    def save_checkpoint(self, state: dict[str, Any]) -> Path:
-        """Write `state` (plus counters and RNG states) atomically; keep the last two."""
+    def save_checkpoint(self, components: dict[str, Any]) -> Path:
+        """Write the state_dict of each component (loss module, optimiser, replay buffer,
+        env transforms) plus counters and RNG states atomically; keep the last two."""
         self.wall_time_s += time.monotonic() - self._start
         self._start = time.monotonic()
         payload = {
-            **state,
+            **{name: component.state_dict() for name, component in components.items()},
             "frames": self.frames,
             "wall_time_s": self.wall_time_s,
             "tracker": self.tracker.state_dict(),
@@ -159,6 +160,14 @@ class Run:
         self._last_checkpoint = self.frames
         self.write_episodes()
         return path
+
+    def resume(self, components: dict[str, Any]) -> None:
+        """Load the newest readable checkpoint into `components` and the run's counters."""
+        state = self.load_checkpoint()
+        if state is None:
+            raise FileNotFoundError(f"no readable checkpoint in {self.checkpoint_dir}")
+        for name, component in components.items():
+            component.load_state_dict(state[name])
 
     def load_checkpoint(self) -> dict[str, Any] | None:
         """The newest readable checkpoint (a corrupt one is skipped with a warning)."""
@@ -258,4 +267,9 @@ class Run:
         with open(tmp, "w") as f:
             json.dump(summary, f, indent=2)
         os.replace(tmp, self.dir / "summary.json")
+        print(f"logs, checkpoints and summary.json in {self.dir}")
+        print(
+            f"steps to criterion: {summary['steps_to_criterion']}, "
+            f"final rolling score: {summary['final_rolling_metric']}"
+        )
         return summary
