@@ -209,13 +209,16 @@ class Run:
         finished = self.tracker.update(batch, self.frames)
         self.frames += batch.numel()
         rolling = self.tracker.rolling
-        scalars = {"fps": fps, "unstable_episodes": self.tracker.unstable}
-        if finished:
-            scalars["episode_score"] = float(np.mean([s for _, s, _ in finished]))
-            scalars["episode_reward"] = float(np.mean([r for _, _, r in finished]))
-        if rolling is not None:
-            scalars["rolling_score"] = rolling
-        self.log(scalars)
+        if finished:  # log once per batch that ends episodes, not every (SAC: 1-step) batch
+            scalars = {
+                "fps": fps,
+                "unstable_episodes": self.tracker.unstable,
+                "episode_score": float(np.mean([s for _, s, _ in finished])),
+                "episode_reward": float(np.mean([r for _, _, r in finished])),
+            }
+            if rolling is not None:
+                scalars["rolling_score"] = rolling
+            self.log(scalars)
         bar = self.progress()
         bar.n = self.frames
         bar.set_postfix(
