@@ -13,11 +13,15 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
-# PPO with the impedance controller learns hammering in about 120k steps (a few minutes).
-DEMO_ARGS ?= task=hammer controller=impedance seed=0 total_frames=150000 output_dir=runs/demo_ppo_hammer_impedance
+# The comparison, small: PPO on hammering with each of the four controllers, one seed,
+# 500k steps each, four runs at once (about 11 minutes on 2 cores), then the table and
+# the curves. Running it again skips the runs already complete.
+DEMO_ROOT ?= runs/demo
+DEMO_ARGS ?= --tasks hammer --algorithms ppo --seeds 0 --total-frames 500000 --jobs 4
 
 demo: $(STAMP)
-	$(PY) recipes/ppo.py $(DEMO_ARGS)
+	$(PY) -m torchrl_actionspaces.sweep --root $(DEMO_ROOT) $(DEMO_ARGS)
+	$(PY) -m torchrl_actionspaces.analysis $(DEMO_ROOT) --out $(DEMO_ROOT)/analysis
 
 # pytest exits 5 when it collects no test: treat that as a failure, not a pass.
 test: $(STAMP)

@@ -7,10 +7,10 @@ and writes `table.md` and `table.tex` (rows algorithm x task, columns the four
 controllers; millions of environment steps to criterion: median over seeds, a 95%
 bootstrap interval of the median, the number of seeds) and `curves.png` / `curves.pdf`
 (rolling task score against environment steps; median over seeds with an interquartile
-band; the legend gives each controller's number of seeds). A run that never reached the
-criterion counts as +infinity; a cell whose median is infinite reads "not reached within
-N" (N: its smallest budget, millions of steps), the paper's '*'. Expected runs that are
-missing or incomplete are listed, not dropped.
+band; one legend for all panels). A run that never reached the criterion counts as
++infinity; a cell whose median is infinite reads "not reached within N" (N: its smallest
+budget, millions of steps), the paper's '*'. Expected runs that are missing or
+incomplete are listed, not dropped.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import argparse
 import itertools
 import json
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -143,9 +144,7 @@ def find_runs(paths: list[Path]) -> tuple[list[RunResult], list[str]]:
     for path in paths:
         if not path.exists():
             raise FileNotFoundError(f"{path} does not exist")
-        for name in ("summary.json", "episodes.csv"):
-            if (path / name).exists():
-                dirs.add(path.resolve())
+        for name in ("summary.json", "episodes.csv"):  # rglob includes path itself
             dirs.update(p.parent.resolve() for p in path.rglob(name))
     runs, unreadable = [], []
     for run_dir in sorted(dirs):
@@ -177,8 +176,7 @@ def bootstrap_median_interval(
 class Cell:
     """Steps to criterion of one algorithm x task x controller over its seeds."""
 
-    values: list[float] = field(default_factory=list)  # +inf: not reached
-    seeds: list[int] = field(default_factory=list)
+    values: list[float] = field(default_factory=list)  # one per seed counted; +inf: not reached
     budget: int | None = None  # smallest budget of the runs counted
     median: float | None = None
     interval: tuple[float, float] | None = None
@@ -203,6 +201,7 @@ class Table:
     seeds: list[int]
     cells: dict[tuple[str, str, str], Cell]
     notes: list[str]  # missing / incomplete / duplicate / ignored runs
+    runs: list[RunResult]  # the expected runs found, one per seed (for the curves)
 
 
 def make_table(
@@ -214,7 +213,7 @@ def make_table(
     *,
     bootstrap_seed: int = 0,
     resamples: int = BOOTSTRAP_RESAMPLES,
-    notes: list[str] = (),
+    notes: Sequence[str] = (),
 ) -> Table:
     """Aggregate `runs` over the expected algorithms x tasks x controllers x seeds (each
     default: what was found). A complete run counts (+inf if it never reached); an
@@ -233,9 +232,13 @@ def make_table(
     by_key: dict[tuple[str, str, str, int], RunResult] = {}
     notes = list(notes)
     for run in runs:
-        if run.algorithm not in algorithms or run.task not in tasks:
-            notes.append(f"not expected, ignored: {run.name} ({run.path})")
-        elif run.controller not in controllers or run.seed not in seeds:
+        expected = (
+            run.algorithm in algorithms
+            and run.task in tasks
+            and run.controller in controllers
+            and run.seed in seeds
+        )
+        if not expected:
             notes.append(f"not expected, ignored: {run.name} ({run.path})")
         elif run.key in by_key:
             kept = max(run, by_key[run.key], key=lambda r: r.frames)
@@ -269,7 +272,6 @@ def make_table(
                         if reached is None:
                             continue
                     cell.values.append(np.inf if reached is None else float(reached))
-                    cell.seeds.append(seed)
                     cell.budget = min(run.budget, cell.budget or run.budget)
                 if cell.values:
                     cell.median = float(np.median(cell.values))
@@ -277,7 +279,7 @@ def make_table(
                         np.array(cell.values), resamples=resamples, seed=bootstrap_seed
                     )
                 cells[algorithm, task, controller] = cell
-    return Table(algorithms, tasks, controllers, seeds, cells, notes)
+    return Table(algorithms, tasks, controllers, seeds, cells, notes, list(by_key.values()))
 
 
 def row_label(algorithm: str, task: str) -> str:
@@ -357,25 +359,18 @@ def curve_band(
     return median, low, high
 
 
-def plot_curves(table: Table, runs: list[RunResult], out: Path) -> list[Path]:
-    """curves.png and curves.pdf: one panel per algorithm x task, one colour per controller."""
-    kept = [
-        run
-        for run in runs
-        if run.algorithm in table.algorithms
-        and run.task in table.tasks
-        and run.controller in table.controllers
-        and run.seed in table.seeds
-    ]
+def plot_curves(table: Table, out: Path) -> list[Path]:
+    """curves.png and curves.pdf of the table's runs: one panel per algorithm x task, one
+    colour per controller."""
     rows, cols = len(table.algorithms), len(table.tasks)
     fig, axes = plt.subplots(
-        rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False, sharey=True
+        rows, cols, figsize=(max(4.2 * cols, 7.5), 3.2 * rows), squeeze=False, sharey=True
     )
     for (i, algorithm), (j, task) in itertools.product(
         enumerate(table.algorithms), enumerate(table.tasks)
     ):
         ax = axes[i, j]
-        panel = [run for run in kept if run.algorithm == algorithm and run.task == task]
+        panel = [run for run in table.runs if run.algorithm == algorithm and run.task == task]
         ax.set_title(row_label(algorithm, task))
         ax.set_ylim(0, 1.05)
         ax.grid(alpha=0.3)
@@ -395,11 +390,14 @@ def plot_curves(table: Table, runs: list[RunResult], out: Path) -> list[Path]:
                 continue
             median, low, high = curve_band(group, grid)
             color = COLORS.get(controller)
-            label = f"{CONTROLLER_LABELS.get(controller, controller)} ({len(group)})"
+            label = CONTROLLER_LABELS.get(controller, controller)
             ax.plot(grid / 1e6, median, color=color, label=label)
             ax.fill_between(grid / 1e6, low, high, color=color, alpha=0.25, lw=0)
-        ax.legend(fontsize="small", loc="lower right")
-    fig.tight_layout()
+    legend = {}  # label -> line, over all panels
+    for ax in axes.flat:
+        legend.update(zip(*reversed(ax.get_legend_handles_labels()), strict=True))
+    fig.legend(legend.values(), legend.keys(), loc="lower center", ncol=len(legend))
+    fig.tight_layout(rect=(0, 0.12 / rows, 1, 1))
     paths = [out / "curves.png", out / "curves.pdf"]
     for path in paths:
         fig.savefig(path, dpi=120)
@@ -425,7 +423,7 @@ def analyze(
     out.mkdir(parents=True, exist_ok=True)
     (out / "table.md").write_text(table_markdown(table))
     (out / "table.tex").write_text(table_latex(table))
-    plot_curves(table, runs, out)
+    plot_curves(table, out)
     return table
 
 

@@ -25,6 +25,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -65,8 +66,9 @@ class RunSpec:
     def run_dir(self) -> Path:
         return self.root / self.name
 
-    def command(self, resume: bool) -> list[str]:
-        """The recipe command line (progress bar off; `overrides` may turn it back on)."""
+    def command(self, resume: bool | None) -> list[str]:
+        """The recipe command line (progress bar off; `overrides` may turn it back on),
+        ending with resume=true/false unless `resume` is None."""
         return [
             sys.executable,
             str(RECIPES / f"{self.algorithm}.py"),
@@ -77,7 +79,7 @@ class RunSpec:
             f"output_dir={self.run_dir}",
             "progress=false",
             *self.overrides,
-            f"resume={str(resume).lower()}",
+            *([] if resume is None else [f"resume={str(resume).lower()}"]),
         ]
 
     def summary(self) -> dict[str, Any] | None:
@@ -155,7 +157,7 @@ def parse_frames(text: str | None, algorithms: list[str]) -> dict[str, int | Non
     return frames
 
 
-def split_overrides(overrides: list[str], algorithms: list[str]) -> dict[str, tuple[str, ...]]:
+def split_overrides(overrides: Sequence[str], algorithms: list[str]) -> dict[str, tuple[str, ...]]:
     """Per-algorithm `key=value` overrides: plain ones go to every run, "sac:key=value"
     only to that algorithm's runs."""
     split: dict[str, list[str]] = {algorithm: [] for algorithm in algorithms}
@@ -180,16 +182,16 @@ def plan(
     algorithms: list[str],
     seeds: list[int],
     frames: dict[str, int | None] | None = None,
-    overrides: list[str] = (),
+    overrides: Sequence[str] = (),
 ) -> list[RunSpec]:
     """The sweep's runs. Overrides are checked against each recipe's config (an unknown key
     raises ValueError before anything starts); a budget of None is the recipe's default."""
     frames = frames or {}
-    per_algorithm = split_overrides(list(overrides), algorithms)
+    per_algorithm = split_overrides(overrides, algorithms)
     specs = []
     for algorithm in algorithms:
         cfg = load_config(RECIPES / f"{algorithm}.yaml", per_algorithm[algorithm])
-        total = frames.get(algorithm) or cfg["total_frames"]
+        total = cfg["total_frames"] if frames.get(algorithm) is None else frames[algorithm]
         if total <= 0:
             raise ValueError(f"total frames must be positive, got {total}")
         for task in tasks:
@@ -398,7 +400,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(error))
     todo = pending(specs)
     if args.write_commands:
-        lines = [shlex.join(spec.command(resume=False)) for spec in todo]
+        lines = [shlex.join(spec.command(resume=None)) for spec in todo]
         args.write_commands.write_text("".join(f"{line}\n" for line in lines))
         print(f"wrote {len(lines)} commands to {args.write_commands}")
         return 0
