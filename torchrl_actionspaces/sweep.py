@@ -411,15 +411,19 @@ def main(argv: list[str] | None = None) -> int:
     if not todo:
         return 0
     if args.launcher == "slurm":
-        executor = slurm_executor(
-            args.root / "submitit" / "%j",
-            partition=args.partition,
-            time_min=args.time,
-            cpus=args.cpus,
-            mem_gb=args.mem,
-            array_parallelism=args.array_parallelism,
-            max_requeues=args.max_requeues,
-        )
+        try:
+            executor = slurm_executor(
+                args.root / "submitit" / "%j",
+                partition=args.partition,
+                time_min=args.time,
+                cpus=args.cpus,
+                mem_gb=args.mem,
+                array_parallelism=args.array_parallelism,
+                max_requeues=args.max_requeues,
+            )
+        except RuntimeError as error:  # submitit: no Slurm here
+            print(f"error: {error}", file=sys.stderr)
+            return 2
         launch_submitit(todo, executor)
         return 0
 
