@@ -3,10 +3,6 @@
 import csv
 import importlib.util
 import json
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -100,34 +96,3 @@ def test_bad_config_is_rejected_before_any_work(tmp_path):
     with pytest.raises(ValueError, match="valid controllers"):
         run("ppo", tmp_path, "controller=osc")
     assert not (tmp_path / "summary.json").exists()
-
-
-def test_sigterm_checkpoints_and_exits_cleanly_then_resumes(tmp_path):
-    """SIGTERM mid-run (after its first checkpoint): the run writes a checkpoint at the
-    next batch and exits 0; resume=true continues from that frame count."""
-    cmd = [
-        sys.executable,
-        str(RECIPES / "ppo.py"),
-        *SMALL["ppo"],
-        f"output_dir={tmp_path}",
-        "total_frames=1000000",
-        "logger.backend=none",
-    ]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    try:
-        deadline = time.monotonic() + 300
-        while not list(tmp_path.glob("checkpoints/ckpt_*.pt")) and proc.poll() is None:
-            assert time.monotonic() < deadline, "no checkpoint within 300 s"
-            time.sleep(0.2)
-        proc.send_signal(signal.SIGTERM)
-        output = proc.communicate(timeout=120)[0].decode()
-    finally:
-        proc.kill()
-    assert proc.returncode == 0, output
-    checkpoints = sorted((tmp_path / "checkpoints").glob("ckpt_*.pt"))
-    frames = torch.load(checkpoints[-1], weights_only=False)["frames"]
-    assert 0 < frames < 1_000_000 and frames % 1024 == 0
-    summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["frames"] == frames and not summary["complete"]
-    resumed = run("ppo", tmp_path, f"total_frames={frames + 1024}", "resume=true")
-    assert resumed["frames"] == frames + 1024

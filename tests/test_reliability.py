@@ -122,18 +122,24 @@ def test_sigkill_then_resume_continues_from_the_last_checkpoint(tmp_path):
     assert int(episodes[episodes_at_checkpoint]["end_step"]) > frames
 
 
-def test_sigint_checkpoints_and_exits_cleanly(tmp_path):
-    """SIGINT (Ctrl-C) behaves like SIGTERM: checkpoint, summary, exit code 0."""
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_signal_checkpoints_exits_cleanly_and_resumes(tmp_path, signum):
+    """SIGTERM or SIGINT (Ctrl-C) mid-run: the run writes a checkpoint at the next batch,
+    a summary marked incomplete, and exits 0; resume=true continues from that count."""
     proc = start_run(tmp_path)
     try:
         wait_for_checkpoints(tmp_path, proc, 1)
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signum)
         assert proc.wait(timeout=120) == 0
     finally:
         proc.kill()
-    summary = json.loads((tmp_path / "summary.json").read_text())
     newest = sorted(tmp_path.glob("checkpoints/ckpt_*.pt"))[-1]
-    assert summary["frames"] == torch.load(newest, weights_only=False)["frames"]
+    frames = torch.load(newest, weights_only=False)["frames"]
+    assert 0 < frames < 1_000_000 and frames % 1024 == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["frames"] == frames and not summary["complete"]
+    resumed = run("ppo", tmp_path, f"total_frames={frames + 1024}", "resume=true")
+    assert resumed["frames"] == frames + 1024
 
 
 def test_corrupt_checkpoint_falls_back_to_the_previous_one(tmp_path):
