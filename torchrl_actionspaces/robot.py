@@ -20,9 +20,7 @@ TOOL_SITES = {"peg": "peg_tip", "hammer": "hammer_face"}
 NUM_JOINTS = 7
 JOINT_LIMIT_RAD = np.array([2.96706, 2.0944, 2.96706, 2.0944, 2.96706, 2.0944, 3.05433])
 TORQUE_LIMIT_NM = np.array([320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0])
-VELOCITY_LIMIT_RAD_S = np.array([1.48, 1.48, 1.75, 1.31, 2.27, 2.36, 2.36])
 JOINT_DAMPING = 0.5
-BASE_POS_M = np.array([0.2, 0.0, 1.0])
 LINKS = tuple(f"link{i}" for i in range(1, NUM_JOINTS + 1))
 
 

@@ -132,11 +132,6 @@ class ArmTaskEnv(EnvBase):
         """Generalised velocities of every world, (num_envs, nv); the arm is [:, :7]."""
         return self._qvel
 
-    @property
-    def finished(self) -> np.ndarray:
-        """Worlds whose episode has ended (time limit or instability) since their reset."""
-        return self._finished
-
     def substep(self, torque_nm: np.ndarray) -> None:
         """Hold `torque_nm` (num_envs, 7), clipped to the limits, for one 0.01 s substep.
 
