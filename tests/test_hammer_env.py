@@ -18,8 +18,7 @@ def torque_td(env: HammerEnv, torque: np.ndarray) -> TensorDict:
 def push_nail(env: HammerEnv, force_n: float, seconds: float) -> float:
     """Press the nail down with `force_n` for `seconds`, arm idle; return depth (m)."""
     env.reset()
-    for d in env.datas:
-        d.qfrc_applied[env._nail_dof] = -force_n
+    env.batch.bind("qfrc_applied")[:, env._nail_dof] = -force_n
     for _ in range(round(seconds / 0.01)):
         env.substep(np.zeros((env.num_envs, 7)))
     return float(-env.nail_height()[0])
@@ -122,10 +121,9 @@ def test_reward_is_minus_height_minus_velocity_times_dt():
     """Reward of one substep = (-h - hdot) x 0.01 s at the state after it."""
     env = HammerEnv(seed=0)
     env.reset()
-    d = env.datas[0]
-    d.qpos[env._nail_qpos] = -0.03
-    d.qvel[env._nail_dof] = -0.2
-    d.qfrc_applied[env._nail_dof] = -50.0
+    env.qpos[0, env._nail_qpos] = -0.03
+    env.qvel[0, env._nail_dof] = -0.2
+    env.batch.bind("qfrc_applied")[0, env._nail_dof] = -50.0
     out = env.step(torque_td(env, np.zeros(7)))["next"]
     h, hdot = out["observation"][0, 14].item(), out["observation"][0, 15].item()
     assert h < -0.03 and hdot < 0

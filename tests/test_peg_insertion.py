@@ -18,8 +18,8 @@ DEPTH_M = 0.05
 def hole_frame(env: PegInsertionEnv, i: int) -> tuple[np.ndarray, np.ndarray]:
     """Hole base position and hole frame (z out of the hole) of world i, from its mocap."""
     mat = np.empty(9)
-    mujoco.mju_quat2Mat(mat, env.datas[i].mocap_quat[0])
-    return env.datas[i].mocap_pos[0].copy(), mat.reshape(3, 3)
+    mujoco.mju_quat2Mat(mat, env.batch.bind("mocap_quat")[i, 0])
+    return env.batch.bind("mocap_pos")[i, 0].copy(), mat.reshape(3, 3)
 
 
 class JointTracker:
@@ -74,8 +74,7 @@ def track(env: PegInsertionEnv, waypoints: list, substeps_per_waypoint: int = 8)
         env.substep(torque)
         heights.append(
             [
-                (env.datas[i].site_xpos[env._tip] - hole_frame(env, i)[0])
-                @ hole_frame(env, i)[1][:, 2]
+                (env.site_pos(env._tip)[i] - hole_frame(env, i)[0]) @ hole_frame(env, i)[1][:, 2]
                 for i in range(env.num_envs)
             ]
         )
@@ -123,7 +122,7 @@ def test_start_is_aligned_ik_plus_small_noise_without_contact():
         assert axial == pytest.approx(DEPTH_M + 0.01, abs=1e-3)
         peg_axis = tracker.data.site_xmat[tracker.tip].reshape(3, 3)[:, 2]
         assert np.degrees(np.arccos(np.clip(peg_axis @ -mat[:, 2], -1, 1))) < 1.0
-        assert env.datas[i].ncon == 0
+        assert env.data(i).ncon == 0
     noise = env.qpos[:, :7] - env.aligned_q
     assert np.abs(noise).max() <= 0.01
     assert np.abs(noise).max() > 0.009  # the noise is there
@@ -157,7 +156,7 @@ def test_hole_geometry_and_finer_physics_setting():
     np.testing.assert_allclose([2 * g.size[2] for g in facets], DEPTH_M)
     assert m.geom("hole_plate").size[0] == pytest.approx(0.1)
     pos, mat = hole_frame(env, 0)
-    d = env.datas[0]
+    d = env.data(0)
     np.testing.assert_allclose(d.site("hole_base").xpos, pos, atol=1e-12)
     np.testing.assert_allclose(d.site("hole_top").xpos, pos + DEPTH_M * mat[:, 2], atol=1e-12)
     assert m.opt.timestep == pytest.approx(0.002)
@@ -173,7 +172,7 @@ def test_hole_has_2_mm_radial_clearance():
         env.reset()
         tracker = JointTracker()
         pos, mat = hole_frame(env, 0)
-        d = env.datas[0]
+        d = env.data(0)
         for shift, contact in ((0.0, False), (free, False), (blocked, True)):
             target = pos + 0.03 * mat[:, 2] + shift * mat[:, 0]
             q = site_pose_ik(
@@ -216,12 +215,11 @@ def test_observation_reward_and_metric_on_a_hand_set_state():
     recomputed with MuJoCo quaternion functions on a separate MjData (float32 output)."""
     env = PegInsertionEnv(seed=4)
     env.reset()
-    d = env.datas[0]
-    d.qpos[:7] = env.aligned_q[0] + [0.05, 0.0, -0.04, 0.0, 0.03, 0.06, 0.2]
+    env.qpos[0, :7] = env.aligned_q[0] + [0.05, 0.0, -0.04, 0.0, 0.03, 0.06, 0.2]
     check = mujoco.MjData(env.model)
-    check.qpos[:] = d.qpos
-    check.mocap_pos[:] = d.mocap_pos
-    check.mocap_quat[:] = d.mocap_quat
+    check.qpos[:] = env.qpos[0]
+    check.mocap_pos[:] = env.batch.bind("mocap_pos")[0]
+    check.mocap_quat[:] = env.batch.bind("mocap_quat")[0]
     mujoco.mj_kinematics(env.model, check)
     tip, base, top = (check.site(n).xpos.copy() for n in ("peg_tip", "hole_base", "hole_top"))
     q_peg, q_hole, q_err, q_inv = (np.empty(4) for _ in range(4))
@@ -234,7 +232,7 @@ def test_observation_reward_and_metric_on_a_hand_set_state():
     expected_reward = (-100 * np.sum((base - tip) ** 2) - 30 * np.sum(rotvec**2)) * 0.01
 
     out = env.step(TensorDict({"action": torch.zeros(1, 7)}, batch_size=[1]))["next"]
-    assert d.ncon == 0
+    assert env.data(0).ncon == 0
     obs = out["observation"][0].double().numpy()
     np.testing.assert_allclose(obs[14:17], base - tip, atol=1e-6)
     np.testing.assert_allclose(obs[17:20], rotvec, atol=1e-6)
@@ -249,10 +247,11 @@ def test_metric_is_one_within_1_cm_of_the_hole_base():
     metric 1.0 / 0.0."""
     env = PegInsertionEnv(seed=5)
     env.reset()
-    d = env.datas[0]
-    tip = d.site_xpos[env._tip].copy()
+    tip = env.site_pos(env._tip)[0]
+    mocap_pos = env.batch.bind("mocap_pos")
     for distance, metric in ((0.009, 1.0), (0.011, 0.0)):
-        d.mocap_pos[0] += tip + [0.0, 0.0, -distance] - d.site_xpos[env._hole_base]
+        mocap_pos[0, 0] += tip + [0.0, 0.0, -distance] - env.site_pos(env._hole_base)[0]
+        env.forward()
         assert env._output(with_reward=False)["metric"].item() == metric
 
 

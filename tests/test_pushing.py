@@ -43,10 +43,10 @@ def block_yaw_deg(env: PushingEnv) -> float:
 
 def set_block(env: PushingEnv, xy, yaw_rad: float = 0.0) -> None:
     """Put the block at rest on the table at (x, y), its start height, turned by yaw."""
-    d = env.datas[0]
     quat = [np.cos(yaw_rad / 2), 0.0, 0.0, np.sin(yaw_rad / 2)]
-    d.qpos[env._block_qpos] = [*xy, env.block_start_qpos[2], *quat]
-    d.qvel[:] = 0.0
+    env.qpos[0, env._block_qpos] = [*xy, env.block_start_qpos[2], *quat]
+    env.qvel[0] = 0.0
+    env.forward()
 
 
 @pytest.mark.parametrize("num_envs", [1, 8])
@@ -76,7 +76,7 @@ def test_start_state_and_contacts():
     the progress metric is 0."""
     env = PushingEnv(seed=0)
     assert env.reset()["metric"].item() == 0.0
-    d = env.datas[0]
+    d = env.data(0)
     np.testing.assert_allclose(env.qpos[0, :7], INITIAL_Q)
     assert np.abs(env.qvel).max() == 0.0
     np.testing.assert_allclose(d.site("peg_tip").xpos, [0.83, -0.02, 1.18], atol=1e-3)
@@ -99,7 +99,6 @@ def test_block_at_rest_stays_upright_and_still_for_2_s():
     start = env.block_pos()
     for _ in range(200):
         env.substep(hold.torque(env, INITIAL_Q))
-    env._refresh_kinematics(velocities=False)
     assert np.linalg.norm(env.block_pos() - start) < 1e-4
     up = env.block_mat()[0][:, 2]
     assert np.degrees(np.arccos(min(up[2], 1.0))) < 0.1
@@ -166,10 +165,9 @@ def test_observation_and_reward_on_a_hand_set_state():
     env = PushingEnv(seed=0)
     env.reset()
     q_arm = INITIAL_Q + [0.0, 0.0, 0.0, 0.0, 0.0, 0.3, 0.0]
-    env.datas[0].qpos[:7] = q_arm
+    env.qpos[0, :7] = q_arm
     set_block(env, (0.75, 0.05), yaw_rad=np.radians(20.0))
     hold = JointHold()
-    env._qpos[0, :7] = q_arm  # the hold law reads the env's state arrays
     action = torch.as_tensor(hold.torque(env, q_arm), dtype=torch.float32)
     out = env.step(TensorDict({"action": action}, batch_size=[1]))["next"]
 

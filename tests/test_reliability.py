@@ -41,7 +41,7 @@ def test_divergence_resets_only_the_affected_env_and_flags_it():
     action = torch.full((3, 6), 0.2)
     td, td_next = env.step_and_maybe_reset(td.set("action", action))
     base = env.base_env
-    base.datas[1].qvel[:7] = 1e15
+    base.qvel[1, :7] = 1e15
     q_before = base.qpos.copy()
     td, td_next = env.step_and_maybe_reset(td_next.set("action", action))
     out = td["next"]
@@ -186,7 +186,7 @@ def test_env_rollouts_are_reproducible_per_seed():
     def holes(seed):
         env = make_env("peg_insertion", "impedance", num_envs=4, seed=seed).base_env
         env.reset()
-        return np.stack([d.mocap_pos.copy() for d in env.datas])
+        return env.batch.bind("mocap_pos").copy()
 
     np.testing.assert_array_equal(holes(3), holes(3))
     assert not np.array_equal(holes(3), holes(4))

@@ -1,8 +1,10 @@
 """The batched MuJoCo base env every task subclasses.
 
-One env holds `num_envs` worlds (one MjModel, `num_envs` MjData) in one process, with
-`batch_size=[num_envs]`. Its action is joint torque (N m, shape (num_envs, 7)) held for
-one 100 Hz controller substep of `physics_steps_per_substep` physics steps.
+One env holds `num_envs` worlds in one process, with `batch_size=[num_envs]`, stepped
+together in C by a `mujoco.batch.Batch` (one MjModel, one MjData per world, bit-identical
+to a loop of mj_step over the worlds). Its action is joint torque (N m, shape
+(num_envs, 7)) held for one 100 Hz controller substep of `physics_steps_per_substep`
+physics steps.
 
 Besides the TorchRL `_step`, the env has a raw-array API (`substep`, `qpos`, `qvel`) that
 controller transforms use to run the substeps of a policy step without a TensorDict per
@@ -16,6 +18,7 @@ r(state) (multiplied by the substep duration 0.01 s here) and the metric.
 from __future__ import annotations
 
 import mujoco
+import mujoco.batch
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -25,13 +28,15 @@ from torchrl.envs import EnvBase
 from torchrl_actionspaces.robot import NUM_JOINTS, TORQUE_LIMIT_NM, scene_model
 
 SUBSTEP_DT_S = 0.01
-# MuJoCo's "Nan, Inf or huge value in QPOS/QVEL/QACC": it then resets the data to qpos0
-DIVERGENCE_WARNINGS = (
-    int(mujoco.mjtWarning.mjWARN_BADQPOS),
-    int(mujoco.mjtWarning.mjWARN_BADQVEL),
-    int(mujoco.mjtWarning.mjWARN_BADQACC),
+# MuJoCo's "Nan, Inf or huge value in QPOS/QVEL/QACC" (consecutive in mjtWarning), after
+# which it resets the data to qpos0; mjWarningStat is (lastinfo, number)
+_DIVERGENCE_SLICE = slice(
+    int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQACC) + 1
 )
+_WARNING_COUNT = 1
 OBS_JOINT_SCALE = 10.0
+_STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
+_STATE_INTEGRATION = int(mujoco.mjtState.mjSTATE_INTEGRATION)
 
 
 class ArmTaskEnv(EnvBase):
@@ -44,6 +49,9 @@ class ArmTaskEnv(EnvBase):
         physics_steps_per_substep: physics steps per 0.01 s substep; the physics
             timestep is 0.01 s / this (1 as released; 5 gives 0.002 s).
         unstable_speed_rad_s: an arm joint faster than this marks the world unstable.
+        physics_threads: threads stepping the worlds (0: one per core). 1 is the default:
+            a second thread only pays on an otherwise idle machine, and halves the speed
+            when another process holds the other core.
     """
 
     scene: str
@@ -51,7 +59,6 @@ class ArmTaskEnv(EnvBase):
     gravity: bool
     episode_substeps: int
     observation_size: int
-    kinematics_each_substep: bool = False
     # impedance action scales of the task: position (m), rotation (rad), position frame
     impedance_scales: tuple[float, float, str] = (0.9, 0.3, "world")
     batch_locked = True
@@ -64,6 +71,7 @@ class ArmTaskEnv(EnvBase):
         device: str | torch.device = "cpu",
         physics_steps_per_substep: int = 1,
         unstable_speed_rad_s: float = 50.0,
+        physics_threads: int = 1,
     ) -> None:
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -74,21 +82,31 @@ class ArmTaskEnv(EnvBase):
             )
         if not unstable_speed_rad_s > 0:
             raise ValueError(f"unstable_speed_rad_s must be positive, got {unstable_speed_rad_s}")
+        if not isinstance(physics_threads, int) or physics_threads < 0:
+            raise ValueError(
+                f"physics_threads must be a non-negative integer, got {physics_threads!r}"
+            )
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.num_envs = num_envs
         self.physics_steps_per_substep = physics_steps_per_substep
         self.unstable_speed_rad_s = float(unstable_speed_rad_s)
         self.model = self._build_model(SUBSTEP_DT_S / physics_steps_per_substep)
-        self.datas = [mujoco.MjData(self.model) for _ in range(num_envs)]
-        # per-world views into each MjData, made once (making them costs about as much
-        # as a physics step's Python overhead)
-        self._views = [
-            (d, d.ctrl, d.qpos, d.qvel, tuple(d.warning[w] for w in DIVERGENCE_WARNINGS))
-            for d in self.datas
-        ]
+        # persistent: each world keeps its MjData, whose positions and velocities are
+        # computed at the new state after every step (the next step reuses them)
+        self.batch = mujoco.batch.Batch(
+            self.model, num_envs, nthread=physics_threads, persistent=True
+        )
+        self._scratch = mujoco.MjData(self.model)
+        # live (num_envs, ...) views: the state rows, and outputs refreshed after each call
+        self._qpos = self.batch.bind("qpos")
+        self._qvel = self.batch.bind("qvel")
+        self._ctrl = self.batch.bind("ctrl")
+        self._site_xpos = self.batch.bind("site_xpos")
+        self._site_xmat = self.batch.bind("site_xmat")
+        self._xmat = self.batch.bind("xmat")
+        self._cvel = self.batch.bind("cvel")
+        self._subtree_com = self.batch.bind("subtree_com")
         self.torque_limit_nm = TORQUE_LIMIT_NM.copy()
-        self._qpos = np.zeros((num_envs, self.model.nq))
-        self._qvel = np.zeros((num_envs, self.model.nv))
         self._substep_count = np.zeros(num_envs, dtype=np.int64)
         self._reward_sum = np.zeros(num_envs)
         self._finished = np.zeros(num_envs, dtype=bool)
@@ -138,69 +156,74 @@ class ArmTaskEnv(EnvBase):
         Finished worlds are not stepped. A world whose state becomes non-finite, that
         raises MuJoCo's bad qpos/qvel/qacc warning (after which MuJoCo resets it to
         qpos0) or whose arm spins faster than `unstable_speed_rad_s` is put back to its
-        previous state at rest, marked unstable and finished.
+        previous state at rest, marked unstable and finished. Positions and velocities
+        (site poses, body velocities) are those of the new state.
         """
         torque = np.clip(torque_nm, -self.torque_limit_nm, self.torque_limit_nm)
-        active = np.flatnonzero(~self._finished)
+        self._ctrl[:, :NUM_JOINTS] = torque
         previous_qpos = self._qpos.copy()
-        diverged = np.zeros(self.num_envs, dtype=bool)
-        m = self.model
-        for i in active:
-            d, ctrl, qpos, qvel, (bad_qpos, bad_qvel, bad_qacc) = self._views[i]
-            ctrl[:] = torque[i]
-            for _ in range(self.physics_steps_per_substep):
-                mujoco.mj_step(m, d)
-            self._qpos[i] = qpos
-            self._qvel[i] = qvel
-            diverged[i] = bad_qpos.number or bad_qvel.number or bad_qacc.number
-        unstable = diverged | ~(np.isfinite(self._qpos).all(1) & np.isfinite(self._qvel).all(1))
+        all_active = not self._finished.any()
+        active = None if all_active else np.flatnonzero(~self._finished)
+        if active is None or active.size:
+            self.batch.step(ids=active, nstep=self.physics_steps_per_substep, stage=_STAGE_VEL)
+        warnings = self.batch.warning[:, _DIVERGENCE_SLICE, _WARNING_COUNT]
+        unstable = warnings.any(1)
+        unstable |= ~(np.isfinite(self._qpos).all(1) & np.isfinite(self._qvel).all(1))
         with np.errstate(invalid="ignore"):
             unstable |= ~(np.abs(self._qvel[:, :NUM_JOINTS]).max(1) <= self.unstable_speed_rad_s)
         unstable &= ~self._finished
-        for i in np.flatnonzero(unstable):
-            d = self.datas[i]
-            for warning in self._views[i][4]:
-                warning.number = 0
-            d.qpos[:] = previous_qpos[i]
-            d.qvel[:] = 0.0
-            mujoco.mj_forward(m, d)
-            self._qpos[i] = d.qpos
-            self._qvel[i] = d.qvel
-        if self.kinematics_each_substep:
-            self._refresh_kinematics(velocities=False)
-        self._substep_count[active] += 1
-        reward = self._substep_reward()
-        self._reward_sum[active] += np.where(unstable, 0.0, reward)[active] * SUBSTEP_DT_S
+        if unstable.any():
+            restore = np.flatnonzero(unstable)
+            warnings[restore] = 0
+            self._qpos[restore] = previous_qpos[restore]
+            self._qvel[restore] = 0.0
+            self.batch.forward(ids=restore, stage=_STAGE_VEL)
+        if all_active:
+            self._substep_count += 1
+            self._reward_sum += np.where(unstable, 0.0, self._substep_reward()) * SUBSTEP_DT_S
+        else:
+            self._substep_count[active] += 1
+            reward = np.where(unstable, 0.0, self._substep_reward())
+            self._reward_sum[active] += reward[active] * SUBSTEP_DT_S
         self._unstable |= unstable
         self._finished |= unstable | (self._substep_count >= self.episode_substeps)
 
     # --- helpers for tasks -----------------------------------------------------------
-    def _refresh_kinematics(self, velocities: bool) -> None:
-        """Body and site poses of the current state (and, with `velocities`, what
-        mj_objectVelocity needs): mj_step leaves them at the state before the step."""
-        for d in self.datas:
-            mujoco.mj_kinematics(self.model, d)
-            if velocities:
-                mujoco.mj_comPos(self.model, d)
-                mujoco.mj_comVel(self.model, d)
-
     def site_pos(self, site_id: int) -> np.ndarray:
         """World position (m) of a site in every world, (num_envs, 3)."""
-        return np.stack([d.site_xpos[site_id] for d in self.datas])
+        return self._site_xpos[:, site_id].copy()
 
     def site_mat(self, site_id: int) -> np.ndarray:
         """World orientation of a site in every world, (num_envs, 3, 3)."""
-        return np.stack([d.site_xmat[site_id].reshape(3, 3) for d in self.datas])
+        return self._site_xmat[:, site_id].reshape(self.num_envs, 3, 3).copy()
+
+    def body_mat(self, body_id: int) -> np.ndarray:
+        """World orientation of a body in every world, (num_envs, 3, 3)."""
+        return self._xmat[:, body_id].reshape(self.num_envs, 3, 3).copy()
 
     def site_velocity(self, site_id: int) -> np.ndarray:
-        """Linear (m/s) and angular (rad/s) velocity of a site, world frame, (num_envs, 6)."""
-        out = np.empty((self.num_envs, 6))
-        res = np.empty(6)
-        for i, d in enumerate(self.datas):
-            mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, site_id, res, 0)
-            out[i, :3] = res[3:]
-            out[i, 3:] = res[:3]
-        return out
+        """Linear (m/s) and angular (rad/s) velocity of a site, world frame, (num_envs, 6).
+
+        From the body's com-based velocity (cvel: angular w, linear v at the subtree
+        centre of mass c of its root): v_site = v + w x (x_site - c), as mj_objectVelocity.
+        """
+        body = int(self.model.site_bodyid[site_id])
+        root = int(self.model.body_rootid[body])
+        angular = self._cvel[:, body, :3]
+        offset = self._site_xpos[:, site_id] - self._subtree_com[:, root]
+        linear = self._cvel[:, body, 3:] + np.cross(angular, offset)
+        return np.concatenate([linear, angular], axis=1)
+
+    def forward(self, indices=None) -> None:
+        """Recompute positions and velocities of the worlds `indices` (all: None) after
+        their state (qpos, qvel, or a `batch.bind`'s mocap_pos, qfrc_applied) was set."""
+        ids = None if indices is None else np.asarray(list(indices), dtype=np.int64)
+        self.batch.forward(ids=ids, stage=_STAGE_VEL)
+
+    def data(self, index: int) -> mujoco.MjData:
+        """A copy of world `index` as an MjData (state and the fields of its last step),
+        to inspect or render; writing to it does not change the world."""
+        return self.batch.get_data(index)
 
     def joint_observation(self) -> np.ndarray:
         """10 q and 10 qdot of the arm (original code's scaling), (num_envs, 14)."""
@@ -241,7 +264,6 @@ class ArmTaskEnv(EnvBase):
     def raw_output(self) -> dict[str, np.ndarray]:
         """Every world's observation, metric, reward summed since the last output (then
         reset), `finished` and `unstable` flags, as arrays with a leading num_envs axis."""
-        self._refresh_kinematics(velocities=True)
         out = {
             "observation": self._observation(),
             "metric": self._metric(),
@@ -292,13 +314,14 @@ class ArmTaskEnv(EnvBase):
     def reset_worlds(self, indices) -> None:
         """Put the worlds `indices` at a fresh start state (task distribution, self.rng)."""
         index = np.asarray(list(indices), dtype=np.int64)
+        d = self._scratch
         for i in index:
-            d = self.datas[i]
             mujoco.mj_resetData(self.model, d)
             self._initial_state(int(i), d)
-            mujoco.mj_forward(self.model, d)
-            self._qpos[i] = d.qpos
-            self._qvel[i] = d.qvel
+            mujoco.mj_getState(self.model, d, self.batch.state[i], _STATE_INTEGRATION)
+        if index.size:
+            self.batch.warning[index] = 0
+            self.batch.forward(ids=index, stage=_STAGE_VEL)
         self._substep_count[index] = 0
         self._reward_sum[index] = 0.0
         self._finished[index] = False

@@ -167,7 +167,6 @@ class PegInsertionEnv(ArmTaskEnv):
     gravity = False
     episode_substeps = 200
     observation_size = 29
-    kinematics_each_substep = True
     # impedance: 0.3 m and 0.1 rad per unit action, position delta in the peg-tip frame
     impedance_scales = (0.3, 0.1, "tool")
 

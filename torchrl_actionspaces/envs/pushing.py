@@ -36,7 +36,6 @@ class PushingEnv(ArmTaskEnv):
     gravity = True
     episode_substeps = 200
     observation_size = 26
-    kinematics_each_substep = True
 
     def _setup(self) -> None:
         block = self.model.joint("block")
@@ -73,7 +72,7 @@ class PushingEnv(ArmTaskEnv):
 
     def block_mat(self) -> np.ndarray:
         """Block orientation in every world, (num_envs, 3, 3)."""
-        return np.stack([d.xmat[self._block].reshape(3, 3) for d in self.datas])
+        return self.body_mat(self._block)
 
     def _observation(self) -> np.ndarray:
         tip_mat = self.site_mat(self._tip)
