@@ -278,20 +278,29 @@ def test_bad_actions_raise():
 
 
 def test_model_quantities_match_mj_forward():
-    """H, C + G, G and J from the controller's reduced pipeline equal MuJoCo's full one."""
-    ctrl = bound(ImpedanceController(), gravity=True)
+    """H, C + G, G, J and the site pose of 3 envs from the controller's batched call equal
+    MuJoCo's per-env mj_forward, mj_fullM and mj_jacSite (to rounding)."""
+    ctrl = ImpedanceController()
+    ctrl.bind("peg", gravity=True, num_envs=3)
     ctrl.needs = frozenset({"mass_matrix", "bias", "gravity", "jacobian"})
     rng = np.random.default_rng(3)
-    q, qdot = Q_NOMINAL + rng.uniform(-0.5, 0.5, 7), rng.uniform(-1, 1, 7)
-    state = ctrl.robot_state(q[None], qdot[None])
+    q, qdot = Q_NOMINAL + rng.uniform(-0.5, 0.5, (3, 7)), rng.uniform(-1, 1, (3, 7))
+    state = ctrl.robot_state(q, qdot)
     m = ctrl.model
     d = mujoco.MjData(m)
-    d.qpos[:], d.qvel[:] = q, qdot
-    mujoco.mj_forward(m, d)
-    H = np.empty((7, 7))
-    mujoco.mj_fullM(m, d, H)
-    np.testing.assert_allclose(state.H[0], H, atol=1e-12)
-    np.testing.assert_allclose(state.bias[0], d.qfrc_bias, atol=1e-10)
-    d.qvel[:] = 0
-    mujoco.mj_forward(m, d)
-    np.testing.assert_allclose(state.gravity[0], d.qfrc_bias, atol=1e-10)
+    for i in range(3):
+        d.qpos[:], d.qvel[:] = q[i], qdot[i]
+        mujoco.mj_forward(m, d)
+        H = np.empty((7, 7))
+        mujoco.mj_fullM(m, d, H)
+        np.testing.assert_allclose(state.H[i], H, atol=1e-12)
+        np.testing.assert_allclose(state.bias[i], d.qfrc_bias, atol=1e-10)
+        J = np.empty((6, 7))
+        mujoco.mj_jacSite(m, d, J[:3], J[3:], ctrl.site_id)
+        np.testing.assert_allclose(state.J[i], J, atol=1e-12)
+        np.testing.assert_allclose(state.x[i], d.site_xpos[ctrl.site_id], atol=1e-12)
+        np.testing.assert_allclose(state.R[i].ravel(), d.site_xmat[ctrl.site_id], atol=1e-12)
+        d.qvel[:] = 0
+        mujoco.mj_forward(m, d)
+        np.testing.assert_allclose(state.gravity[i], d.qfrc_bias, atol=1e-10)
+    assert np.abs(state.gravity).max() > 1.0 and np.abs(state.J[:, :3]).max() > 0.1

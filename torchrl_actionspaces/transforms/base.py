@@ -10,8 +10,9 @@ current state (closed loop, zero-order hold on the setpoint):
 
 The controller owns an MjModel of the arm and tool only (no scene, no contacts, the
 task's gravity flag), from which it computes H(q), C(q, qdot) + G(q), G(q), the tool-site
-Jacobian J and pose: it is a pure function of state and setpoint, and `mass_scale`
-makes the controller's model differ from the simulated robot.
+Jacobian J and pose for every env in one batched MuJoCo call (`mujoco.batch`): it is a
+pure function of state and setpoint, and `mass_scale` makes the controller's model
+differ from the simulated robot.
 
 The substeps run on the base env's raw arrays (`ArmTaskEnv.substep`): the inverse
 transform runs the first `substeps - 1` and hands the base env the torque of the last,
@@ -23,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import mujoco
+import mujoco.batch
 import numpy as np
 import torch
 from tensordict import TensorDictBase
@@ -37,6 +39,9 @@ from torchrl_actionspaces.robot import (
     robot_model,
     subtree_mass,
 )
+
+_STAGE_POS = int(mujoco.mjtStage.mjSTAGE_POS)
+_STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 
 
 @dataclass
@@ -119,24 +124,30 @@ class ControllerTransform(Transform):
         gravity: bool,
         num_envs: int,
         timestep_s: float = SUBSTEP_DT_S,
+        threads: int = 1,
     ) -> None:
         """Build the controller's own arm + tool model for `num_envs` worlds.
 
-        `timestep_s` is the physics step the inverse dynamics inverts.
+        `timestep_s` is the physics step the inverse dynamics inverts; `threads` compute
+        the model quantities (0: one per core).
         """
         self.model = robot_model(
             tool, gravity=gravity, timestep_s=timestep_s, mass_scale=self.mass_scale
         )
-        self.datas = [mujoco.MjData(self.model) for _ in range(num_envs)]
+        self.batch = mujoco.batch.Batch(self.model, num_envs, nthread=threads)
         self.num_envs = num_envs
         self.gravity_on = bool(gravity)
         self.site_id = self.model.site(TOOL_SITES[tool]).id
-        # per-env views into each MjData, made once: creating them costs more than the
-        # MuJoCo calls that fill them
-        self._views = [
-            (d, d.qpos, d.qvel, d.site_xpos[self.site_id], d.site_xmat[self.site_id])
-            for d in self.datas
-        ]
+        hinges = self.model.jnt_type == int(mujoco.mjtJoint.mjJNT_HINGE)
+        if self.model.nv != NUM_JOINTS or not hinges.all():
+            raise ValueError("the controller's model must be the arm's 7 hinge joints")
+        # dense H[i, j] = M[index[i, j]]: M holds the lower triangle by rows (CSR)
+        m = self.model
+        self._dense_index = np.empty((NUM_JOINTS, NUM_JOINTS), dtype=np.int64)
+        for i in range(NUM_JOINTS):
+            for k in range(m.M_rowadr[i], m.M_rowadr[i] + m.M_rownnz[i]):
+                j = m.M_colind[k]
+                self._dense_index[i, j] = self._dense_index[j, i] = k
         self.subtree_mass = subtree_mass(self.model)
         self.damping = self.model.dof_damping.copy()
         self.timestep_s = timestep_s
@@ -144,46 +155,50 @@ class ControllerTransform(Transform):
         self.on_bind()
 
     def robot_state(self, q: np.ndarray, qdot: np.ndarray) -> RobotState:
-        """Model quantities at (q, qdot) for every env, as `needs` asks."""
+        """Model quantities at (q, qdot) for every env, as `needs` asks.
+
+        J from the joint axes a_k and anchors p_k of the arm's hinge chain at the site
+        position x: linear column a_k x (x - p_k), angular column a_k (as mj_jacSite).
+        """
         n = q.shape[0]
+        if n > self.num_envs:
+            raise ValueError(f"robot_state got {n} states for {self.num_envs} envs")
         state = RobotState(q=q.copy(), qdot=qdot.copy())
-        m = self.model
-        mass_matrix = "mass_matrix" in self.needs
-        bias = "bias" in self.needs
-        gravity = "gravity" in self.needs
-        jacobian = "jacobian" in self.needs
-        if gravity:
+        batch = self.batch
+        ids = None if n == self.num_envs else np.arange(n)
+        need_bias = "bias" in self.needs
+        need_gravity = "gravity" in self.needs
+        if need_gravity and not self.gravity_on:
             state.gravity = np.zeros((n, NUM_JOINTS))
-            gravity = self.gravity_on
-        if not (mass_matrix or bias or gravity or jacobian):
-            return state
-        if mass_matrix:
-            state.H = np.empty((n, NUM_JOINTS, NUM_JOINTS))
-        if bias:
-            state.bias = np.empty((n, NUM_JOINTS))
+            need_gravity = False
+        # outputs are copied out by the calls after they are bound: bind them first
+        qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
+        bias = batch.bind("qfrc_bias") if need_bias or need_gravity else None
+        mass = batch.bind("M") if "mass_matrix" in self.needs else None
+        jacobian = "jacobian" in self.needs
         if jacobian:
-            state.J = np.empty((n, 6, NUM_JOINTS))
-            state.x = np.empty((n, 3))
-            state.R = np.empty((n, 3, 3))
-        for i, (d, qpos, qvel, site_xpos, site_xmat) in enumerate(self._views[:n]):
-            qpos[:] = q[i]
-            qvel[:] = qdot[i]
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_comPos(m, d)
-            if mass_matrix:
-                mujoco.mj_makeM(m, d)
-                mujoco.mj_fullM(m, d, state.H[i])
-            if bias:
-                mujoco.mj_comVel(m, d)
-                mujoco.mj_rne(m, d, 0, state.bias[i])
-            if gravity:
-                qvel[:] = 0.0
-                mujoco.mj_comVel(m, d)
-                mujoco.mj_rne(m, d, 0, state.gravity[i])
-            if jacobian:
-                mujoco.mj_jacSite(m, d, state.J[i, :3], state.J[i, 3:], self.site_id)
-                state.x[i] = site_xpos
-                state.R[i] = site_xmat.reshape(3, 3)
+            site_xpos, site_xmat = batch.bind("site_xpos"), batch.bind("site_xmat")
+            xaxis, xanchor = batch.bind("xaxis"), batch.bind("xanchor")
+        qpos[:n] = q
+        if bias is not None:
+            if need_gravity:  # G = C + G at qdot = 0
+                qvel[:n] = 0.0
+                batch.forward(ids=ids, stage=_STAGE_VEL)
+                state.gravity = bias[:n].copy()
+            if need_bias:
+                qvel[:n] = qdot
+                batch.forward(ids=ids, stage=_STAGE_VEL)
+                state.bias = bias[:n].copy()
+        elif mass is not None or jacobian:
+            batch.forward(ids=ids, stage=_STAGE_POS)
+        if mass is not None:
+            state.H = mass[:n][:, self._dense_index]
+        if jacobian:
+            state.x = site_xpos[:n, self.site_id].copy()
+            state.R = site_xmat[:n, self.site_id].reshape(n, 3, 3).copy()
+            lever = state.x[:, None, :] - xanchor[:n]
+            axis = xaxis[:n]
+            state.J = np.concatenate([np.cross(axis, lever), axis], axis=2).transpose(0, 2, 1)
         return state
 
     def inverse_dynamics(self, state: RobotState, qdd: np.ndarray) -> np.ndarray:
@@ -227,6 +242,7 @@ class ControllerTransform(Transform):
             gravity=base.gravity,
             num_envs=base.num_envs,
             timestep_s=base.model.opt.timestep,
+            threads=base.batch.nthread,
         )
         self._bound_env = base
 
