@@ -1,12 +1,14 @@
 """Environment throughput: policy steps per second against the physics-only limit.
 
-    python benchmarks/env_throughput.py [--repeats 5] [--steps 100] [--envs 1,16,64]
+    python benchmarks/env_throughput.py [--repeats 5] [--steps 60] [--envs 1,16,64]
+        [--threads 1,2]
 
 For each task x controller x num_envs, times `env.step` of make_env (10 substeps of
-control per policy step, one TensorDict round trip) and, in the same process on the same
-MjModel with the same number of physics steps, two physics-only baselines: a raw
-single-thread `mj_step` loop, and `mujoco.rollout` with one thread per core. Prints
-medians over repeats (policy steps/s summed over envs) and the ratio ours / raw loop.
+control per policy step, one TensorDict round trip) with each `physics_threads` setting
+and, in the same process on the same MjModel with the same number of physics steps, two
+physics-only baselines: a raw single-thread `mj_step` loop, and `mujoco.rollout` with
+one thread per core. Prints medians over repeats (policy steps/s summed over envs) and
+the ratios ours / raw loop.
 """
 
 from __future__ import annotations
@@ -27,9 +29,9 @@ from torchrl_actionspaces import CONTROLLERS, TASKS, make_env
 SUBSTEPS = 10
 
 
-def time_env(task: str, controller: str, num_envs: int, steps: int) -> float:
-    """Policy steps/s of make_env stepping small random actions (no resets in between)."""
-    env = make_env(task, controller, num_envs=num_envs, seed=0)
+def time_env(task: str, controller: str, num_envs: int, steps: int, threads: int) -> float:
+    """Policy steps/s of make_env stepping small random actions (a reset every episode)."""
+    env = make_env(task, controller, num_envs=num_envs, seed=0, physics_threads=threads)
     env.reset()
     bound = torch.as_tensor(env.transform.bound, dtype=torch.float32)
     generator = torch.Generator().manual_seed(0)
@@ -49,7 +51,7 @@ def time_env(task: str, controller: str, num_envs: int, steps: int) -> float:
 def physics_model(task: str) -> tuple[mujoco.MjModel, list[mujoco.MjData]]:
     base = make_env(task, "torque", num_envs=1, seed=0).base_env
     base.reset()
-    return base.model, base.datas[0]
+    return base.model, base.data(0)
 
 
 def time_raw_loop(task: str, num_envs: int, steps: int) -> float:
@@ -92,25 +94,35 @@ def main() -> None:
     parser.add_argument("--envs", default="1,16,64")
     parser.add_argument("--tasks", default=",".join(TASKS))
     parser.add_argument("--controllers", default=",".join(CONTROLLERS))
+    parser.add_argument("--threads", default="1,2", help="physics_threads settings of ours")
     args = parser.parse_args()
+    thread_settings = [int(t) for t in args.threads.split(",")]
     torch.set_num_threads(1)
     threads = os.cpu_count() or 1
     print(
         f"medians of {args.repeats} runs; policy steps/s summed over envs; "
         f"rollout with {threads} threads"
     )
-    header = f"| task | controller | envs | ours | raw mj_step | rollout x{threads} | ours / raw |"
-    print(header)
-    print("|" + "---|" * 7)
+    ours_columns = " | ".join(f"ours x{t}" for t in thread_settings)
+    ratio_columns = " | ".join(f"ours x{t} / raw" for t in thread_settings)
+    print(f"| task | controller | envs | {ours_columns} | raw mj_step | rollout x{threads} | "
+          f"{ratio_columns} |")  # fmt: skip
+    print("|" + "---|" * (5 + 2 * len(thread_settings)))
     for task in args.tasks.split(","):
         for num_envs in (int(n) for n in args.envs.split(",")):
             raw = median_of(args.repeats, time_raw_loop, task, num_envs, args.steps)
             threaded = median_of(args.repeats, time_rollout, task, num_envs, args.steps, threads)
             for controller in args.controllers.split(","):
-                ours = median_of(args.repeats, time_env, task, controller, num_envs, args.steps)
+                ours = [
+                    median_of(args.repeats, time_env, task, controller, num_envs, args.steps, t)
+                    for t in thread_settings
+                ]
                 print(
-                    f"| {task} | {controller} | {num_envs} | {ours:,.0f} | {raw:,.0f} | "
-                    f"{threaded:,.0f} | {ours / raw:.2f} |",
+                    f"| {task} | {controller} | {num_envs} | "
+                    + " | ".join(f"{o:,.0f}" for o in ours)
+                    + f" | {raw:,.0f} | {threaded:,.0f} | "
+                    + " | ".join(f"{o / raw:.2f}" for o in ours)
+                    + " |",
                     flush=True,
                 )
 

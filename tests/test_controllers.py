@@ -16,6 +16,7 @@ from torchrl_actionspaces.transforms import (
     JointPDController,
     TorqueController,
 )
+from torchrl_actionspaces.transforms.impedance import task_acceleration
 
 # A pose away from singularities and joint limits.
 Q_NOMINAL = np.array([0.0, 0.6, 0.0, -1.5, 0.0, 0.8, 0.0])
@@ -304,3 +305,42 @@ def test_model_quantities_match_mj_forward():
         mujoco.mj_forward(m, d)
         np.testing.assert_allclose(state.gravity[i], d.qfrc_bias, atol=1e-10)
     assert np.abs(state.gravity).max() > 1.0 and np.abs(state.J[:, :3]).max() > 0.1
+
+
+def reference_task_acceleration(J, qdot, e, xd_des, K, B, null_damping, projector_damping):
+    """The impedance law as matrices: J+ (K e + B (xd_des - J qdot)) - (I - J# J) B qdot."""
+    JJt = J @ J.transpose(0, 2, 1)
+    J_plus = J.transpose(0, 2, 1) @ np.linalg.inv(JJt + 1e-6 * np.eye(6))
+    J_sharp = J.transpose(0, 2, 1) @ np.linalg.inv(JJt + projector_damping * np.eye(6))
+    xdd = K * e + B * (xd_des - np.einsum("nij,nj->ni", J, qdot))
+    null = qdot - np.einsum("nij,njk,nk->ni", J_sharp, J, qdot)
+    return np.einsum("nij,nj->ni", J_plus, xdd) - null_damping * null
+
+
+def test_compiled_impedance_law_equals_the_matrix_formula():
+    """The per-env kernel (Cholesky solves) equals the law written with matrix inverses to
+    1e-9 on 8 random poses, velocities and setpoints; where J J^T is exactly singular
+    (a repeated row), its projector uses the damped inverse and stays finite."""
+    rng = np.random.default_rng(7)
+    ctrl = ImpedanceController()
+    ctrl.bind("hammer", gravity=False, num_envs=8)
+    q, qdot = Q_NOMINAL + rng.uniform(-0.6, 0.6, (8, 7)), rng.uniform(-1, 1, (8, 7))
+    state = ctrl.robot_state(q, qdot)
+    setpoint = ctrl.setpoint(rng.uniform(-1, 1, (8, 6)), state)
+    setpoint = (setpoint[0], setpoint[1], rng.uniform(-0.5, 0.5, (8, 6)))
+    K, B, b = ctrl.stiffness, ctrl.damping_gain, ctrl.null_damping_s
+    e = np.concatenate(
+        [setpoint[0] - state.x, mat_to_rotvec(setpoint[1] @ state.R.transpose(0, 2, 1))], 1
+    )
+    qdd = np.empty((8, 7))
+    task_acceleration(state.J, qdot, state.x, state.R, *setpoint, K, B, 1e-6, b, qdd)
+    expected = reference_task_acceleration(state.J, qdot, e, setpoint[2], K, B, b, 0.0)
+    np.testing.assert_allclose(qdd, expected, atol=1e-9 * np.abs(expected).max())
+    assert np.abs(expected).max() > 0.1
+
+    J = state.J.copy()
+    J[:, 5] = J[:, 4]  # rank 5: J J^T singular
+    task_acceleration(J, qdot, state.x, state.R, *setpoint, K, B, 1e-6, b, qdd)
+    expected = reference_task_acceleration(J, qdot, e, setpoint[2], K, B, b, 1e-6)
+    assert np.isfinite(qdd).all()
+    np.testing.assert_allclose(qdd, expected, rtol=1e-6, atol=1e-6 * np.abs(expected).max())

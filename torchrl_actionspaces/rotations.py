@@ -1,13 +1,17 @@
 """Batched rotation helpers on numpy arrays (leading batch dimensions, float64).
 
 Rotation vectors (axis * angle, rad) have angles in [0, pi]; quaternions are (w, x, y, z)
-as in MuJoCo.
+as in MuJoCo. The rotation log is a compiled (numba) kernel that the impedance
+controller's kernel also calls.
 """
 
 from __future__ import annotations
 
 import mujoco
+import numba
 import numpy as np
+
+LOG_NEAR_PI_RAD = 3.0
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -39,9 +43,48 @@ def mat_to_quat(m: np.ndarray) -> np.ndarray:
     return q.reshape(m.shape[:-2] + (4,))
 
 
+@numba.njit(cache=True)
+def log_so3(m: np.ndarray, out: np.ndarray) -> None:
+    """Log of one rotation matrix m (3, 3) into out (3,): rotation vector, angle in [0, pi].
+
+    The skew part v = (m21 - m12, m02 - m20, m10 - m01) is 2 sin(angle) axis and
+    cos(angle) = (trace - 1) / 2, so rotvec = v angle / |v|. Past 3 rad, where v loses
+    the axis, the axis comes from the symmetric part instead:
+    (m + m^T) / 2 = cos(angle) I + (1 - cos(angle)) axis axis^T, signed along v.
+    """
+    v0, v1, v2 = m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]
+    norm = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    cos = 0.5 * (m[0, 0] + m[1, 1] + m[2, 2] - 1.0)
+    angle = np.arctan2(0.5 * norm, cos)
+    if angle <= LOG_NEAR_PI_RAD:
+        scale = 0.5 if norm < 1e-12 else angle / norm
+        out[0], out[1], out[2] = v0 * scale, v1 * scale, v2 * scale
+        return
+    k = 0
+    for i in range(1, 3):
+        if m[i, i] > m[k, k]:
+            k = i
+    axis = np.empty(3)
+    for i in range(3):
+        axis[i] = 0.5 * (m[i, k] + m[k, i]) - (cos if i == k else 0.0)
+    length = np.sqrt(axis[0] ** 2 + axis[1] ** 2 + axis[2] ** 2)
+    sign = -1.0 if axis[0] * v0 + axis[1] * v1 + axis[2] * v2 < 0 else 1.0
+    for i in range(3):
+        out[i] = sign * angle * axis[i] / length
+
+
+@numba.njit(cache=True)
+def _log_rows(m: np.ndarray, out: np.ndarray) -> None:
+    for i in range(m.shape[0]):
+        log_so3(m[i], out[i])
+
+
 def mat_to_rotvec(m: np.ndarray) -> np.ndarray:
     """Log: rotation matrix (..., 3, 3) -> rotation vector (..., 3), angle in [0, pi]."""
-    return quat_to_rotvec(mat_to_quat(m))
+    rows = np.ascontiguousarray(m, dtype=np.float64).reshape(-1, 3, 3)
+    out = np.empty((rows.shape[0], 3))
+    _log_rows(rows, out)
+    return out.reshape(*np.shape(m)[:-2], 3)
 
 
 def quat_to_rotvec(q: np.ndarray) -> np.ndarray:

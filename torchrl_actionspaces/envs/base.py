@@ -159,34 +159,54 @@ class ArmTaskEnv(EnvBase):
         previous state at rest, marked unstable and finished. Positions and velocities
         (site poses, body velocities) are those of the new state.
         """
-        torque = np.clip(torque_nm, -self.torque_limit_nm, self.torque_limit_nm)
-        self._ctrl[:, :NUM_JOINTS] = torque
+        self._ctrl[:, :NUM_JOINTS] = np.clip(torque_nm, -self.torque_limit_nm, self.torque_limit_nm)
         previous_qpos = self._qpos.copy()
-        all_active = not self._finished.any()
-        active = None if all_active else np.flatnonzero(~self._finished)
+        active = np.flatnonzero(~self._finished) if self._finished.any() else None
         if active is None or active.size:
             self.batch.step(ids=active, nstep=self.physics_steps_per_substep, stage=_STAGE_VEL)
-        warnings = self.batch.warning[:, _DIVERGENCE_SLICE, _WARNING_COUNT]
-        unstable = warnings.any(1)
-        unstable |= ~(np.isfinite(self._qpos).all(1) & np.isfinite(self._qvel).all(1))
-        with np.errstate(invalid="ignore"):
-            unstable |= ~(np.abs(self._qvel[:, :NUM_JOINTS]).max(1) <= self.unstable_speed_rad_s)
-        unstable &= ~self._finished
-        if unstable.any():
+        unstable = self._diverged() if self._may_have_diverged() else None
+        # in place through locals: assigning an attribute of an nn.Module (EnvBase) costs
+        # more than the rest of this bookkeeping
+        count, reward_sum, finished = self._substep_count, self._reward_sum, self._finished
+        if unstable is not None:
+            unstable &= ~finished
             restore = np.flatnonzero(unstable)
-            warnings[restore] = 0
+            self.batch.warning[restore] = 0
             self._qpos[restore] = previous_qpos[restore]
             self._qvel[restore] = 0.0
             self.batch.forward(ids=restore, stage=_STAGE_VEL)
-        if all_active:
-            self._substep_count += 1
-            self._reward_sum += np.where(unstable, 0.0, self._substep_reward()) * SUBSTEP_DT_S
+            flags = self._unstable
+            flags |= unstable
+        reward = self._substep_reward() * SUBSTEP_DT_S
+        if unstable is not None:
+            reward[unstable] = 0.0
+        if active is None:
+            count += 1
+            reward_sum += reward
         else:
-            self._substep_count[active] += 1
-            reward = np.where(unstable, 0.0, self._substep_reward())
-            self._reward_sum[active] += reward[active] * SUBSTEP_DT_S
-        self._unstable |= unstable
-        self._finished |= unstable | (self._substep_count >= self.episode_substeps)
+            count[active] += 1
+            reward_sum[active] += reward[active]
+        finished |= count >= self.episode_substeps
+        if unstable is not None:
+            finished |= unstable
+
+    def _may_have_diverged(self) -> bool:
+        """Cheap test over all worlds: a divergence warning, a non-finite number or an
+        arm joint faster than the limit somewhere."""
+        speed = np.abs(self._qvel[:, :NUM_JOINTS]).max()
+        return (
+            not speed <= self.unstable_speed_rad_s
+            or self.batch.warning[:, _DIVERGENCE_SLICE, _WARNING_COUNT].any()
+            or not np.isfinite(self.batch.state).all()
+        )
+
+    def _diverged(self) -> np.ndarray:
+        """Worlds with a divergence warning, a non-finite state or a joint too fast."""
+        unstable = self.batch.warning[:, _DIVERGENCE_SLICE, _WARNING_COUNT].any(1)
+        unstable |= ~(np.isfinite(self._qpos).all(1) & np.isfinite(self._qvel).all(1))
+        with np.errstate(invalid="ignore"):
+            unstable |= ~(np.abs(self._qvel[:, :NUM_JOINTS]).max(1) <= self.unstable_speed_rad_s)
+        return unstable
 
     # --- helpers for tasks -----------------------------------------------------------
     def site_pos(self, site_id: int) -> np.ndarray:

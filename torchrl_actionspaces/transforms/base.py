@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import mujoco
 import mujoco.batch
+import numba
 import numpy as np
 import torch
 from tensordict import TensorDictBase
@@ -61,6 +62,20 @@ class RobotState:
     J: np.ndarray | None = None
     x: np.ndarray | None = None
     R: np.ndarray | None = None
+
+
+@numba.njit(cache=True)
+def hinge_jacobian(axis: np.ndarray, anchor: np.ndarray, x: np.ndarray, J: np.ndarray) -> None:
+    """J (N, 6, k) of point x (N, 3) on a chain of k hinges with world axes a and anchors
+    p (N, k, 3): linear column a x (x - p), angular column a (as mj_jacSite)."""
+    for n in range(J.shape[0]):
+        for k in range(J.shape[2]):
+            a, p = axis[n, k], anchor[n, k]
+            lx, ly, lz = x[n, 0] - p[0], x[n, 1] - p[1], x[n, 2] - p[2]
+            J[n, 0, k] = a[1] * lz - a[2] * ly
+            J[n, 1, k] = a[2] * lx - a[0] * lz
+            J[n, 2, k] = a[0] * ly - a[1] * lx
+            J[n, 3, k], J[n, 4, k], J[n, 5, k] = a[0], a[1], a[2]
 
 
 class ControllerTransform(Transform):
@@ -135,6 +150,12 @@ class ControllerTransform(Transform):
             tool, gravity=gravity, timestep_s=timestep_s, mass_scale=self.mass_scale
         )
         self.batch = mujoco.batch.Batch(self.model, num_envs, nthread=threads)
+        # the state rows, and the outputs each call copies out (bound before any call)
+        self._arrays = tuple(
+            self.batch.bind(name)
+            for name in ("qpos", "qvel", "qfrc_bias", "M", "site_xpos", "site_xmat")
+            + ("xaxis", "xanchor")
+        )
         self.num_envs = num_envs
         self.gravity_on = bool(gravity)
         self.site_id = self.model.site(TOOL_SITES[tool]).id
@@ -151,6 +172,7 @@ class ControllerTransform(Transform):
         self.subtree_mass = subtree_mass(self.model)
         self.damping = self.model.dof_damping.copy()
         self.timestep_s = timestep_s
+        self._dt_damping = timestep_s * np.diag(self.damping)
         self.torque_limit_nm = TORQUE_LIMIT_NM.copy()
         self.on_bind()
 
@@ -171,16 +193,9 @@ class ControllerTransform(Transform):
         if need_gravity and not self.gravity_on:
             state.gravity = np.zeros((n, NUM_JOINTS))
             need_gravity = False
-        # outputs are copied out by the calls after they are bound: bind them first
-        qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
-        bias = batch.bind("qfrc_bias") if need_bias or need_gravity else None
-        mass = batch.bind("M") if "mass_matrix" in self.needs else None
-        jacobian = "jacobian" in self.needs
-        if jacobian:
-            site_xpos, site_xmat = batch.bind("site_xpos"), batch.bind("site_xmat")
-            xaxis, xanchor = batch.bind("xaxis"), batch.bind("xanchor")
+        qpos, qvel, bias, mass, site_xpos, site_xmat, xaxis, xanchor = self._arrays
         qpos[:n] = q
-        if bias is not None:
+        if need_bias or need_gravity:
             if need_gravity:  # G = C + G at qdot = 0
                 qvel[:n] = 0.0
                 batch.forward(ids=ids, stage=_STAGE_VEL)
@@ -189,23 +204,22 @@ class ControllerTransform(Transform):
                 qvel[:n] = qdot
                 batch.forward(ids=ids, stage=_STAGE_VEL)
                 state.bias = bias[:n].copy()
-        elif mass is not None or jacobian:
+        elif self.needs & {"mass_matrix", "jacobian"}:
             batch.forward(ids=ids, stage=_STAGE_POS)
-        if mass is not None:
+        if "mass_matrix" in self.needs:
             state.H = mass[:n][:, self._dense_index]
-        if jacobian:
+        if "jacobian" in self.needs:
             state.x = site_xpos[:n, self.site_id].copy()
             state.R = site_xmat[:n, self.site_id].reshape(n, 3, 3).copy()
-            lever = state.x[:, None, :] - xanchor[:n]
-            axis = xaxis[:n]
-            state.J = np.concatenate([np.cross(axis, lever), axis], axis=2).transpose(0, 2, 1)
+            state.J = np.empty((n, 6, NUM_JOINTS))
+            hinge_jacobian(xaxis[:n], xanchor[:n], state.x, state.J)
         return state
 
     def inverse_dynamics(self, state: RobotState, qdd: np.ndarray) -> np.ndarray:
         """ID(qdd) = (H + dt D) qdd + C + G + D qdot: the torque that produces joint
         acceleration qdd over the next Euler step, whose joint damping D is implicit."""
-        H_discrete = state.H + self.timestep_s * np.diag(self.damping)
-        return np.einsum("nij,nj->ni", H_discrete, qdd) + state.bias + self.damping * state.qdot
+        H_discrete = state.H + self._dt_damping
+        return (H_discrete @ qdd[..., None])[..., 0] + state.bias + self.damping * state.qdot
 
     def torque(
         self, setpoint: tuple[np.ndarray, ...], q: np.ndarray, qdot: np.ndarray

@@ -14,17 +14,19 @@ angle in [0, pi]) and J the 6 x 7 site Jacobian (linear rows first):
     u = ID(qdd*) = (H + dt D) qdd* + C + G + D qdot
 
 J+ = J^T (J J^T + 1e-6 I)^-1 (damped), J# the undamped pseudoinverse for the null-space
-projector, Jdot qdot omitted (paper). K = diag(2, 2, 2, 6, 6, 6) s^-2, B = 2 sqrt(K) s^-1
+projector (where J J^T is exactly singular, not positive definite, the damped one), Jdot
+qdot omitted (paper). K = diag(2, 2, 2, 6, 6, 6) s^-2, B = 2 sqrt(K) s^-1
 (critical damping), B_null = 1.0 s^-1. Scales: s_p = 0.3 m, s_r = 0.1 rad for peg
 insertion; s_p = 0.9 m, s_r = 0.3 rad for hammering and pushing (the task sets them).
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from torchrl_actionspaces.envs.base import ArmTaskEnv
-from torchrl_actionspaces.rotations import mat_to_rotvec, rotvec_to_mat
+from torchrl_actionspaces.rotations import log_so3, rotvec_to_mat
 from torchrl_actionspaces.transforms.base import ControllerTransform, RobotState
 
 FRAMES = ("world", "tool")
@@ -105,29 +107,103 @@ class ImpedanceController(ControllerTransform):
             xd_des = np.zeros((action.shape[0], 6))
         return x_des, R_des, xd_des
 
-    def task_error(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
-        """e = (x_des - x, rotvec(R_des R^T)), world frame, (N, 6)."""
-        x_des, R_des, _ = setpoint
-        rotation = mat_to_rotvec(R_des @ np.swapaxes(state.R, 1, 2))
-        return np.concatenate([x_des - state.x, rotation], axis=1)
-
     def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
-        J = state.J
-        Jt = np.swapaxes(J, 1, 2)
-        xd = np.einsum("nij,nj->ni", J, state.qdot)
-        xdd = self.stiffness * self.task_error(setpoint, state) + self.damping_gain * (
-            setpoint[2] - xd
-        )
-        # J+ xdd with J+ = J^T (J J^T + 1e-6 I)^-1, and the null-space velocity
-        # (I - J# J) qdot = qdot - J^T (J J^T)^-1 J qdot, in one batched solve
-        JJt = J @ Jt
-        n = J.shape[0]
-        systems = np.concatenate([JJt + self.pinv_damping * np.eye(6), JJt])
-        rhs = np.concatenate([xdd, xd])[..., None]
-        try:
-            solved = np.linalg.solve(systems, rhs)[..., 0]
-        except np.linalg.LinAlgError:  # exactly singular J J^T: the least-squares answer
-            solved = (np.linalg.pinv(systems) @ rhs)[..., 0]
-        qdd_task = np.einsum("nij,nj->ni", Jt, solved[:n])
-        null_velocity = state.qdot - np.einsum("nij,nj->ni", Jt, solved[n:])
-        return self.inverse_dynamics(state, qdd_task - self.null_damping_s * null_velocity)
+        x_des, R_des, xd_des = setpoint
+        qdd = np.empty_like(state.qdot)
+        task_acceleration(
+            state.J, state.qdot, state.x, state.R, x_des, R_des, xd_des,
+            self.stiffness, self.damping_gain, self.pinv_damping, self.null_damping_s, qdd,
+        )  # fmt: skip
+        return self.inverse_dynamics(state, qdd)
+
+
+@numba.njit(cache=True)
+def task_acceleration(
+    J: np.ndarray,
+    qdot: np.ndarray,
+    x: np.ndarray,
+    R: np.ndarray,
+    x_des: np.ndarray,
+    R_des: np.ndarray,
+    xd_des: np.ndarray,
+    K: np.ndarray,
+    B: np.ndarray,
+    pinv_damping: float,
+    null_damping: float,
+    qdd: np.ndarray,
+) -> None:
+    """qdd* = J+ (K e + B (xd_des - J qdot)) - (I - J# J) B_null qdot, each env (row):
+
+    e = (x_des - x, rotvec(R_des R^T)); with A = J J^T, J+ y = J^T (A + 1e-6 I)^-1 y and
+    (I - J# J) qdot = qdot - J^T A^-1 J qdot, so qdd* = J^T (y1 + B_null y2) - B_null qdot
+    with (A + 1e-6 I) y1 = K e + B (xd_des - J qdot) and A y2 = J qdot (Cholesky).
+    """
+    e, xd, xdd = np.empty(6), np.empty(6), np.empty(6)
+    y1, y2 = np.empty(6), np.empty(6)
+    A, error_rotation = np.empty((6, 6)), np.empty((3, 3))
+    for n in range(J.shape[0]):
+        Jn = J[n]
+        for r in range(6):
+            xd[r] = dot(Jn[r], qdot[n])
+        for r in range(3):
+            e[r] = x_des[n, r] - x[n, r]
+        for r in range(3):
+            for c in range(3):
+                error_rotation[r, c] = dot(R_des[n, r], R[n, c])  # R_des R^T
+        log_so3(error_rotation, e[3:])
+        for r in range(6):
+            xdd[r] = K[r] * e[r] + B[r] * (xd_des[n, r] - xd[r])
+        for r in range(6):
+            for c in range(6):
+                A[r, c] = dot(Jn[r], Jn[c])
+        undamped = cholesky_solve(A, xd, y2)
+        for r in range(6):
+            A[r, r] += pinv_damping
+        cholesky_solve(A, xdd, y1)
+        if not undamped:
+            cholesky_solve(A, xd, y2)
+        for c in range(7):
+            total = 0.0
+            for r in range(6):
+                total += Jn[r, c] * (y1[r] + null_damping * y2[r])
+            qdd[n, c] = total - null_damping * qdot[n, c]
+
+
+@numba.njit(cache=True)
+def dot(a: np.ndarray, b: np.ndarray) -> float:
+    """a . b of two vectors (numba's @ would need scipy's BLAS)."""
+    total = 0.0
+    for i in range(a.shape[0]):
+        total += a[i] * b[i]
+    return total
+
+
+@numba.njit(cache=True)
+def cholesky_solve(A: np.ndarray, b: np.ndarray, out: np.ndarray) -> bool:
+    """Solve A out = b for symmetric positive definite A (A = L L^T); False, with out
+    untouched, if A is not positive definite."""
+    size = A.shape[0]
+    L = np.zeros((size, size))
+    for i in range(size):
+        for j in range(i + 1):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                if s <= 0.0:
+                    return False
+                L[i, i] = np.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    y = np.empty(size)
+    for i in range(size):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    for i in range(size - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, size):
+            s -= L[k, i] * out[k]
+        out[i] = s / L[i, i]
+    return True
