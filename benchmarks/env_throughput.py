@@ -4,11 +4,13 @@
         [--threads 1,2]
 
 For each task x controller x num_envs, times `env.step` of make_env (10 substeps of
-control per policy step, one TensorDict round trip) with each `physics_threads` setting
-and, in the same process on the same MjModel with the same number of physics steps, two
-physics-only baselines: a raw single-thread `mj_step` loop, and `mujoco.rollout` with
-one thread per core. Prints medians over repeats (policy steps/s summed over envs) and
-the ratios ours / raw loop.
+control per policy step, one TensorDict round trip, a reset every episode) with each
+`physics_threads` setting. The physics-only baselines replay, in the same process on
+the same MjModel, the joint torques that run applied, from the same start states: a raw
+single-thread loop of `ctrl = u; mj_step` over the worlds, and `mujoco.rollout` with one
+thread per core. So both sides do the same physics steps on the same trajectory (a
+moving arm costs more to simulate than one at rest). Prints medians over repeats (policy
+steps/s summed over envs) and the ratios ours / raw loop.
 """
 
 from __future__ import annotations
@@ -27,64 +29,84 @@ from tensordict import TensorDict
 from torchrl_actionspaces import CONTROLLERS, TASKS, make_env
 
 SUBSTEPS = 10
+# one recorded episode: the worlds' start data and the torques of each substep (T, N, 7)
+Segment = tuple[list[mujoco.MjData], np.ndarray]
 
 
-def time_env(task: str, controller: str, num_envs: int, steps: int, threads: int) -> float:
-    """Policy steps/s of make_env stepping small random actions (a reset every episode)."""
+def run_env(
+    task: str, controller: str, num_envs: int, steps: int, threads: int, record: bool = False
+) -> tuple[float, mujoco.MjModel, list[Segment]]:
+    """Policy steps/s of make_env stepping small random actions (seeded), and with
+    `record` the episodes' start data and applied torques (then the time is not used)."""
     env = make_env(task, controller, num_envs=num_envs, seed=0, physics_threads=threads)
-    env.reset()
+    base = env.base_env
     bound = torch.as_tensor(env.transform.bound, dtype=torch.float32)
     generator = torch.Generator().manual_seed(0)
     actions = [
         0.1 * bound * (2 * torch.rand(num_envs, bound.numel(), generator=generator) - 1)
         for _ in range(steps)
     ]
-    episode = env.base_env.episode_substeps // SUBSTEPS
+    segments: list[Segment] = []
+    if record:
+        substep = base.substep
+
+        def recording_substep(torque_nm: np.ndarray) -> None:
+            segments[-1][1].append(np.clip(torque_nm, -base.torque_limit_nm, base.torque_limit_nm))
+            substep(torque_nm)
+
+        base.substep = recording_substep
+    episode = base.episode_substeps // SUBSTEPS
     start = time.perf_counter()
     for k, action in enumerate(actions):
         if k % episode == 0:
             env.reset()
+            if record:
+                segments.append(([base.data(i) for i in range(num_envs)], []))
         env.step(TensorDict({"action": action}, batch_size=[num_envs]))
-    return steps * num_envs / (time.perf_counter() - start)
+    rate = steps * num_envs / (time.perf_counter() - start)
+    return rate, base.model, [(starts, np.stack(torques)) for starts, torques in segments]
 
 
-def physics_model(task: str) -> tuple[mujoco.MjModel, list[mujoco.MjData]]:
-    base = make_env(task, "torque", num_envs=1, seed=0).base_env
-    base.reset()
-    return base.model, base.data(0)
+def time_env(task: str, controller: str, num_envs: int, steps: int, threads: int) -> float:
+    return run_env(task, controller, num_envs, steps, threads)[0]
 
 
-def time_raw_loop(task: str, num_envs: int, steps: int) -> float:
-    """Policy-step equivalents/s of a bare mj_step loop (one thread, zero torque)."""
-    model, start_data = physics_model(task)
+def time_raw_loop(model: mujoco.MjModel, segments: list[Segment]) -> float:
+    """Policy-step equivalents/s of replaying the torques with a bare mj_step loop."""
+    num_envs = len(segments[0][0])
     datas = [mujoco.MjData(model) for _ in range(num_envs)]
-    for d in datas:
-        mujoco.mj_copyData(d, model, start_data)
-    start = time.perf_counter()
-    for _ in range(steps):
-        for d in datas:
-            for _ in range(SUBSTEPS):
-                mujoco.mj_step(model, d)
-    return steps * num_envs / (time.perf_counter() - start)
-
-
-def time_rollout(task: str, num_envs: int, steps: int, threads: int) -> float:
-    """Policy-step equivalents/s of mujoco.rollout over all envs with `threads` threads."""
-    model, start_data = physics_model(task)
-    datas = [mujoco.MjData(model) for _ in range(threads)]
-    state_size = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    state = np.empty(state_size)
-    mujoco.mj_getState(model, start_data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    initial = np.tile(state, (num_envs, 1))
-    control = np.zeros((num_envs, steps * SUBSTEPS, model.nu))
-    with rollout.Rollout(nthread=threads) as runner:
+    elapsed, substeps = 0.0, 0
+    for starts, torques in segments:
+        for d, s in zip(datas, starts, strict=True):
+            mujoco.mj_copyData(d, model, s)
         start = time.perf_counter()
-        runner.rollout(model, datas, initial, control, nstep=steps * SUBSTEPS)
-        return steps * num_envs / (time.perf_counter() - start)
+        for u in torques:
+            for i, d in enumerate(datas):
+                d.ctrl[:7] = u[i]
+                mujoco.mj_step(model, d)
+        elapsed += time.perf_counter() - start
+        substeps += len(torques)
+    return substeps / SUBSTEPS * num_envs / elapsed
 
 
-def median_of(repeats: int, fn, *args) -> float:
-    return statistics.median(fn(*args) for _ in range(repeats))
+def time_rollout(model: mujoco.MjModel, segments: list[Segment], threads: int) -> float:
+    """Policy-step equivalents/s of replaying the torques with mujoco.rollout."""
+    num_envs = len(segments[0][0])
+    datas = [mujoco.MjData(model) for _ in range(threads)]
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    elapsed, substeps = 0.0, 0
+    with rollout.Rollout(nthread=threads) as runner:
+        for starts, torques in segments:
+            initial = np.empty((num_envs, mujoco.mj_stateSize(model, spec)))
+            for row, s in zip(initial, starts, strict=True):
+                mujoco.mj_getState(model, s, row, spec)
+            control = np.zeros((num_envs, len(torques), model.nu))
+            control[:, :, :7] = torques.transpose(1, 0, 2)
+            start = time.perf_counter()
+            runner.rollout(model, datas, initial, control, nstep=len(torques))
+            elapsed += time.perf_counter() - start
+            substeps += len(torques)
+    return substeps / SUBSTEPS * num_envs / elapsed
 
 
 def main() -> None:
@@ -100,8 +122,8 @@ def main() -> None:
     torch.set_num_threads(1)
     threads = os.cpu_count() or 1
     print(
-        f"medians of {args.repeats} runs; policy steps/s summed over envs; "
-        f"rollout with {threads} threads"
+        f"medians of {args.repeats} runs; policy steps/s summed over envs; baselines replay "
+        f"the same torques; rollout with {threads} threads"
     )
     ours_columns = " | ".join(f"ours x{t}" for t in thread_settings)
     ratio_columns = " | ".join(f"ours x{t} / raw" for t in thread_settings)
@@ -110,18 +132,21 @@ def main() -> None:
     print("|" + "---|" * (5 + 2 * len(thread_settings)))
     for task in args.tasks.split(","):
         for num_envs in (int(n) for n in args.envs.split(",")):
-            raw = median_of(args.repeats, time_raw_loop, task, num_envs, args.steps)
-            threaded = median_of(args.repeats, time_rollout, task, num_envs, args.steps, threads)
             for controller in args.controllers.split(","):
-                ours = [
-                    median_of(args.repeats, time_env, task, controller, num_envs, args.steps, t)
-                    for t in thread_settings
-                ]
+                _, model, segments = run_env(task, controller, num_envs, args.steps, 1, record=True)
+                raw, threaded, ours = [], [], {t: [] for t in thread_settings}
+                for _ in range(args.repeats):  # interleaved, so that load drifts evenly
+                    raw.append(time_raw_loop(model, segments))
+                    threaded.append(time_rollout(model, segments, threads))
+                    for t in thread_settings:
+                        ours[t].append(time_env(task, controller, num_envs, args.steps, t))
+                raw_rate = statistics.median(raw)
+                ours_rates = [statistics.median(ours[t]) for t in thread_settings]
                 print(
                     f"| {task} | {controller} | {num_envs} | "
-                    + " | ".join(f"{o:,.0f}" for o in ours)
-                    + f" | {raw:,.0f} | {threaded:,.0f} | "
-                    + " | ".join(f"{o / raw:.2f}" for o in ours)
+                    + " | ".join(f"{o:,.0f}" for o in ours_rates)
+                    + f" | {raw_rate:,.0f} | {statistics.median(threaded):,.0f} | "
+                    + " | ".join(f"{o / raw_rate:.2f}" for o in ours_rates)
                     + " |",
                     flush=True,
                 )

@@ -97,13 +97,48 @@ def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
     return v * scale
 
 
+@numba.njit(cache=True)
+def _aligning_rows(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    for n in range(a.shape[0]):
+        a0, a1, a2 = a[n, 0], a[n, 1], a[n, 2]
+        b0, b1, b2 = b[n, 0], b[n, 1], b[n, 2]
+        c0, c1, c2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+        s = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        c = a0 * b0 + a1 * b1 + a2 * b2
+        if s > 1e-12:
+            scale = np.arctan2(s, c) / s
+            out[n, 0], out[n, 1], out[n, 2] = c0 * scale, c1 * scale, c2 * scale
+        elif c > 0:
+            out[n, 0], out[n, 1], out[n, 2] = 0.0, 0.0, 0.0
+        else:  # opposite: pi about any axis normal to a
+            if abs(a0) < 0.9:  # a x (1, 0, 0)
+                c0, c1, c2 = 0.0, a2, -a1
+            else:  # a x (0, 1, 0)
+                c0, c1, c2 = -a2, 0.0, a0
+            scale = np.pi / np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+            out[n, 0], out[n, 1], out[n, 2] = c0 * scale, c1 * scale, c2 * scale
+
+
 def rotvec_aligning(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Shortest rotation vector turning unit vectors a onto b (both (..., 3))."""
-    axis = np.cross(a, b)
-    s = np.linalg.norm(axis, axis=-1, keepdims=True)
-    c = np.sum(a * b, axis=-1, keepdims=True)
-    angle = np.arctan2(s, c)
-    fallback = np.cross(a, np.where(np.abs(a[..., :1]) < 0.9, [1.0, 0, 0], [0, 1.0, 0]))
-    fallback /= np.linalg.norm(fallback, axis=-1, keepdims=True)
-    unit = np.where(s > 1e-12, axis / np.maximum(s, 1e-300), fallback)
-    return unit * np.where(s > 1e-12, angle, np.where(c > 0, 0.0, np.pi))
+    """Shortest rotation vector turning unit vectors a onto b (both (..., 3)): axis
+    a x b / |a x b|, angle atan2(|a x b|, a . b); pi about a normal of a if opposite."""
+    a, b = np.broadcast_arrays(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
+    rows_a, rows_b = np.ascontiguousarray(a).reshape(-1, 3), np.ascontiguousarray(b).reshape(-1, 3)
+    out = np.empty_like(rows_a)
+    _aligning_rows(rows_a, rows_b, out)
+    return out.reshape(a.shape)
+
+
+@numba.njit(cache=True)
+def _cross_rows(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    for n in range(a.shape[0]):
+        out[n, 0] = a[n, 1] * b[n, 2] - a[n, 2] * b[n, 1]
+        out[n, 1] = a[n, 2] * b[n, 0] - a[n, 0] * b[n, 2]
+        out[n, 2] = a[n, 0] * b[n, 1] - a[n, 1] * b[n, 0]
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for (N, 3) arrays (np.cross costs about 10 us a call)."""
+    out = np.empty((a.shape[0], 3))
+    _cross_rows(np.ascontiguousarray(a), np.ascontiguousarray(b), out)
+    return out

@@ -26,6 +26,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from torchrl_actionspaces.robot import NUM_JOINTS, TORQUE_LIMIT_NM, scene_model
+from torchrl_actionspaces.rotations import cross
 
 SUBSTEP_DT_S = 0.01
 # MuJoCo's "Nan, Inf or huge value in QPOS/QVEL/QACC" (consecutive in mjtWarning), after
@@ -231,7 +232,7 @@ class ArmTaskEnv(EnvBase):
         root = int(self.model.body_rootid[body])
         angular = self._cvel[:, body, :3]
         offset = self._site_xpos[:, site_id] - self._subtree_com[:, root]
-        linear = self._cvel[:, body, 3:] + np.cross(angular, offset)
+        linear = self._cvel[:, body, 3:] + cross(angular, offset)
         return np.concatenate([linear, angular], axis=1)
 
     def forward(self, indices=None) -> None:
@@ -296,26 +297,37 @@ class ArmTaskEnv(EnvBase):
 
     def _output(self, with_reward: bool) -> TensorDictBase:
         raw = self.raw_output()
-        n = self.num_envs
-
-        def tensor(x: np.ndarray) -> torch.Tensor:
-            return torch.as_tensor(
-                np.asarray(x, dtype=np.float32).reshape(n, -1), device=self.device
+        n, k = self.num_envs, self.observation_size
+        # one float32 and one bool buffer, split into the entries (one copy each)
+        floats = torch.from_numpy(
+            np.concatenate(
+                [
+                    raw["observation"],
+                    self._qpos[:, :NUM_JOINTS],
+                    self._qvel[:, :NUM_JOINTS],
+                    raw["metric"][:, None],
+                    raw["reward"][:, None],
+                ],
+                axis=1,
+                dtype=np.float32,
             )
-
-        finished = torch.as_tensor(raw["finished"], device=self.device).view(n, 1)
+        ).to(self.device)
+        flags = torch.from_numpy(
+            np.stack([raw["finished"], raw["finished"], raw["unstable"], np.zeros(n, bool)], 1)
+        ).to(self.device)
+        q_end = k + NUM_JOINTS
         out = {
-            "observation": tensor(raw["observation"]),
-            "q": tensor(self._qpos[:, :NUM_JOINTS]),
-            "qdot": tensor(self._qvel[:, :NUM_JOINTS]),
-            "metric": tensor(raw["metric"]),
-            "unstable": torch.as_tensor(raw["unstable"], device=self.device).view(n, 1),
-            "done": finished,
-            "terminated": torch.zeros_like(finished),
-            "truncated": finished.clone(),
+            "observation": floats[:, :k],
+            "q": floats[:, k:q_end],
+            "qdot": floats[:, q_end : q_end + NUM_JOINTS],
+            "metric": floats[:, -2:-1],
+            "done": flags[:, 0:1],
+            "truncated": flags[:, 1:2],
+            "unstable": flags[:, 2:3],
+            "terminated": flags[:, 3:4],
         }
         if with_reward:
-            out["reward"] = tensor(raw["reward"])
+            out["reward"] = floats[:, -1:]
         return TensorDict(out, batch_size=self.batch_size, device=self.device)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
