@@ -163,7 +163,8 @@ class ArmTaskEnv(EnvBase):
         previous state at rest, marked unstable and finished. Positions and velocities
         (site poses, body velocities) are those of the new state.
         """
-        self._ctrl[:, :NUM_JOINTS] = np.clip(torque_nm, -self.torque_limit_nm, self.torque_limit_nm)
+        limit = self.torque_limit_nm
+        np.clip(torque_nm, -limit, limit, out=self._ctrl[:, :NUM_JOINTS])
         previous_qpos = self._qpos.copy()
         active = np.flatnonzero(~self._finished) if self._finished.any() else None
         if active is None or active.size:

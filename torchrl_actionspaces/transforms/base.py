@@ -274,8 +274,8 @@ class ControllerTransform(Transform):
         last substep, which the caller applies."""
         q, qdot = base.qpos[:, :NUM_JOINTS], base.qvel[:, :NUM_JOINTS]
         setpoint = self.setpoint_from(action, q, qdot)
-        for _ in range(self.substeps - 1):
-            base.substep(self.torque(setpoint, q, qdot))
+        for _ in range(self.substeps - 1):  # the base env clips to the torque limits
+            base.substep(self.control(setpoint, self.robot_state(q, qdot)))
         return self.torque(setpoint, q, qdot)
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
