@@ -31,11 +31,13 @@ from torchrl_actionspaces import CONTROLLERS, TASKS, make_env
 SUBSTEPS = 10
 # one recorded episode: the worlds' start data and the torques of each substep (T, N, 7)
 Segment = tuple[list[mujoco.MjData], np.ndarray]
+# what a replay needs: the model, physics steps per substep, the episodes
+Recording = tuple[mujoco.MjModel, int, list[Segment]]
 
 
 def run_env(
     task: str, controller: str, num_envs: int, steps: int, threads: int, record: bool = False
-) -> tuple[float, mujoco.MjModel, list[Segment]]:
+) -> tuple[float, Recording]:
     """Policy steps/s of make_env stepping small random actions (seeded), and with
     `record` the episodes' start data and applied torques (then the time is not used)."""
     env = make_env(task, controller, num_envs=num_envs, seed=0, physics_threads=threads)
@@ -64,15 +66,17 @@ def run_env(
                 segments.append(([base.data(i) for i in range(num_envs)], []))
         env.step(TensorDict({"action": action}, batch_size=[num_envs]))
     rate = steps * num_envs / (time.perf_counter() - start)
-    return rate, base.model, [(starts, np.stack(torques)) for starts, torques in segments]
+    episodes = [(starts, np.stack(torques)) for starts, torques in segments]
+    return rate, (base.model, base.physics_steps_per_substep, episodes)
 
 
 def time_env(task: str, controller: str, num_envs: int, steps: int, threads: int) -> float:
     return run_env(task, controller, num_envs, steps, threads)[0]
 
 
-def time_raw_loop(model: mujoco.MjModel, segments: list[Segment]) -> float:
+def time_raw_loop(recording: Recording) -> float:
     """Policy-step equivalents/s of replaying the torques with a bare mj_step loop."""
+    model, physics_steps, segments = recording
     num_envs = len(segments[0][0])
     datas = [mujoco.MjData(model) for _ in range(num_envs)]
     elapsed, substeps = 0.0, 0
@@ -83,14 +87,15 @@ def time_raw_loop(model: mujoco.MjModel, segments: list[Segment]) -> float:
         for u in torques:
             for i, d in enumerate(datas):
                 d.ctrl[:7] = u[i]
-                mujoco.mj_step(model, d)
+                mujoco.mj_step(model, d, physics_steps)
         elapsed += time.perf_counter() - start
         substeps += len(torques)
     return substeps / SUBSTEPS * num_envs / elapsed
 
 
-def time_rollout(model: mujoco.MjModel, segments: list[Segment], threads: int) -> float:
+def time_rollout(recording: Recording, threads: int) -> float:
     """Policy-step equivalents/s of replaying the torques with mujoco.rollout."""
+    model, physics_steps, segments = recording
     num_envs = len(segments[0][0])
     datas = [mujoco.MjData(model) for _ in range(threads)]
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -100,10 +105,11 @@ def time_rollout(model: mujoco.MjModel, segments: list[Segment], threads: int) -
             initial = np.empty((num_envs, mujoco.mj_stateSize(model, spec)))
             for row, s in zip(initial, starts, strict=True):
                 mujoco.mj_getState(model, s, row, spec)
-            control = np.zeros((num_envs, len(torques), model.nu))
-            control[:, :, :7] = torques.transpose(1, 0, 2)
+            nstep = len(torques) * physics_steps
+            control = np.zeros((num_envs, nstep, model.nu))
+            control[:, :, :7] = np.repeat(torques.transpose(1, 0, 2), physics_steps, axis=1)
             start = time.perf_counter()
-            runner.rollout(model, datas, initial, control, nstep=len(torques))
+            runner.rollout(model, datas, initial, control, nstep=nstep)
             elapsed += time.perf_counter() - start
             substeps += len(torques)
     return substeps / SUBSTEPS * num_envs / elapsed
@@ -133,11 +139,11 @@ def main() -> None:
     for task in args.tasks.split(","):
         for num_envs in (int(n) for n in args.envs.split(",")):
             for controller in args.controllers.split(","):
-                _, model, segments = run_env(task, controller, num_envs, args.steps, 1, record=True)
+                _, recording = run_env(task, controller, num_envs, args.steps, 1, record=True)
                 raw, threaded, ours = [], [], {t: [] for t in thread_settings}
                 for _ in range(args.repeats):  # interleaved, so that load drifts evenly
-                    raw.append(time_raw_loop(model, segments))
-                    threaded.append(time_rollout(model, segments, threads))
+                    raw.append(time_raw_loop(recording))
+                    threaded.append(time_rollout(recording, threads))
                     for t in thread_settings:
                         ours[t].append(time_env(task, controller, num_envs, args.steps, t))
                 raw_rate = statistics.median(raw)
