@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from torchrl_actionspaces.rotations import mat_to_rotvec, rotvec_to_mat
+from torchrl_actionspaces.rotations import mat_to_rotvec, relative_rotvec, rotvec_to_mat
 
 
 @pytest.mark.parametrize("angle", [0.0, 1e-9, 1e-4, 0.3, 2.0, 2.999, 3.001, 3.1, np.pi - 1e-7])
@@ -29,3 +29,14 @@ def test_log_at_pi_and_shapes():
     mujoco.mju_mat2Quat(q, R.ravel())
     mujoco.mju_quat2Vel(v, q, 1.0)
     np.testing.assert_allclose(mat_to_rotvec(R), v, atol=1e-12)
+
+
+def test_relative_rotvec_is_the_log_of_a_times_b_transposed():
+    """relative_rotvec(a, b) = rotvec(a b^T) for batches and for one fixed matrix."""
+    rng = np.random.default_rng(1)
+    a, b = rotvec_to_mat(rng.normal(size=(5, 3))), rotvec_to_mat(rng.normal(size=(5, 3)))
+    expected = mat_to_rotvec(a @ b.transpose(0, 2, 1))
+    np.testing.assert_allclose(relative_rotvec(a, b), expected, atol=1e-13)
+    np.testing.assert_allclose(
+        relative_rotvec(a[0], b), mat_to_rotvec(a[0] @ b.transpose(0, 2, 1)), atol=1e-13
+    )

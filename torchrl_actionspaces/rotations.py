@@ -87,6 +87,31 @@ def mat_to_rotvec(m: np.ndarray) -> np.ndarray:
     return out.reshape(*np.shape(m)[:-2], 3)
 
 
+@numba.njit(cache=True)
+def log_relative(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """rotvec(a b^T) of two rotation matrices (3, 3) into out (3,): the rotation from
+    orientation b to orientation a, world frame."""
+    product = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            product[r, c] = a[r, 0] * b[c, 0] + a[r, 1] * b[c, 1] + a[r, 2] * b[c, 2]
+    log_so3(product, out)
+
+
+@numba.njit(cache=True)
+def _relative_rows(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    for n in range(out.shape[0]):
+        log_relative(a[n], b[n], out[n])
+
+
+def relative_rotvec(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """rotvec(a b^T) for rotation matrices (N, 3, 3) (either may be one (3, 3)), (N, 3)."""
+    a, b = np.broadcast_arrays(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
+    out = np.empty((a.shape[0], 3))
+    _relative_rows(np.ascontiguousarray(a), np.ascontiguousarray(b), out)
+    return out
+
+
 def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
     """Unit quaternion (..., 4) -> rotation vector (..., 3), the shorter way round."""
     q = np.where(q[..., :1] < 0, -q, q)

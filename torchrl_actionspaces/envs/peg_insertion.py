@@ -35,7 +35,7 @@ import numpy as np
 
 from torchrl_actionspaces.envs.base import ArmTaskEnv
 from torchrl_actionspaces.robot import JOINT_LIMIT_RAD, NUM_JOINTS, robot_model, scene_model
-from torchrl_actionspaces.rotations import mat_to_quat, mat_to_rotvec, rotvec_to_mat
+from torchrl_actionspaces.rotations import mat_to_quat, relative_rotvec, rotvec_to_mat
 
 PEG_RADIUS_M = 0.006725
 HOLE_DEPTH_M = 0.05
@@ -250,9 +250,7 @@ class PegInsertionEnv(ArmTaskEnv):
                     return
 
     def _orientation_error(self) -> np.ndarray:
-        return mat_to_rotvec(
-            self.site_mat(self._hole_base) @ self.site_mat(self._tip).transpose(0, 2, 1)
-        )
+        return relative_rotvec(self.site_mat(self._hole_base), self.site_mat(self._tip))
 
     def _observation(self) -> np.ndarray:
         tip = self.site_pos(self._tip)

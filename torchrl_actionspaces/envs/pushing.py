@@ -22,7 +22,7 @@ import numpy as np
 
 from torchrl_actionspaces.envs.base import ArmTaskEnv
 from torchrl_actionspaces.robot import NUM_JOINTS
-from torchrl_actionspaces.rotations import mat_to_rotvec
+from torchrl_actionspaces.rotations import relative_rotvec
 
 INITIAL_Q = np.array([-0.3964, 0.9037, 0.2983, -1.3277, 0.3214, 1.0627, -0.3716])
 TIP_HEIGHT_M = 1.18
@@ -80,7 +80,7 @@ class PushingEnv(ArmTaskEnv):
             [
                 self.joint_observation(),
                 self.block_pos() - self.site_pos(self._tip),
-                mat_to_rotvec(self.block_mat() @ tip_mat.transpose(0, 2, 1)),
+                relative_rotvec(self.block_mat(), tip_mat),
                 self.site_velocity(self._tip),
             ],
             axis=1,
@@ -88,9 +88,7 @@ class PushingEnv(ArmTaskEnv):
 
     def _substep_reward(self) -> np.ndarray:
         position_error = np.linalg.norm(self.block_pos() - self.target_pos, axis=1)
-        rotation_error = np.linalg.norm(
-            mat_to_rotvec(self.target_mat @ self.block_mat().transpose(0, 2, 1)), axis=1
-        )
+        rotation_error = np.linalg.norm(relative_rotvec(self.target_mat, self.block_mat()), axis=1)
         tip_height = self.site_pos(self._tip)[:, 2]
         tip_axis = self.site_mat(self._tip)[:, :, 2]
         tilt = np.arctan2(np.linalg.norm(tip_axis[:, :2], axis=1), -tip_axis[:, 2])

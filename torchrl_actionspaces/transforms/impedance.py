@@ -26,7 +26,7 @@ import numba
 import numpy as np
 
 from torchrl_actionspaces.envs.base import ArmTaskEnv
-from torchrl_actionspaces.rotations import log_so3, rotvec_to_mat
+from torchrl_actionspaces.rotations import log_relative, rotvec_to_mat
 from torchrl_actionspaces.transforms.base import ControllerTransform, RobotState
 
 FRAMES = ("world", "tool")
@@ -140,17 +140,14 @@ def task_acceleration(
     """
     e, xd, xdd = np.empty(6), np.empty(6), np.empty(6)
     y1, y2 = np.empty(6), np.empty(6)
-    A, error_rotation = np.empty((6, 6)), np.empty((3, 3))
+    A = np.empty((6, 6))
     for n in range(J.shape[0]):
         Jn = J[n]
         for r in range(6):
             xd[r] = dot(Jn[r], qdot[n])
         for r in range(3):
             e[r] = x_des[n, r] - x[n, r]
-        for r in range(3):
-            for c in range(3):
-                error_rotation[r, c] = dot(R_des[n, r], R[n, c])  # R_des R^T
-        log_so3(error_rotation, e[3:])
+        log_relative(R_des[n], R[n], e[3:])
         for r in range(6):
             xdd[r] = K[r] * e[r] + B[r] * (xd_des[n, r] - xd[r])
         for r in range(6):
