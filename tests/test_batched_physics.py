@@ -1,13 +1,11 @@
 """The base env steps its worlds through mujoco.batch: the physics and the derived
 quantities must be those of a plain loop of mj_step over one MjData per world."""
 
-import os
-
 import mujoco
 import numpy as np
 import pytest
 
-from torchrl_actionspaces.envs import TASKS, HammerEnv
+from torchrl_actionspaces.envs import TASKS
 from torchrl_actionspaces.robot import TOOL_SITES
 
 
@@ -58,13 +56,3 @@ def test_site_velocity_matches_mj_object_velocity(task):
             np.testing.assert_allclose(ours[i], np.concatenate([res[3:], res[:3]]), atol=1e-12)
     tool_site = env.model.site(TOOL_SITES[env.tool]).id
     assert np.abs(env.site_velocity(tool_site)).max() > 1e-3  # the tool moves
-
-
-def test_physics_threads_default_to_the_usable_cores_at_most_one_per_world():
-    cores = len(os.sched_getaffinity(0))
-    assert HammerEnv(num_envs=1).batch.nthread == 1
-    assert HammerEnv(num_envs=16).batch.nthread == min(cores, 16)
-    assert HammerEnv(num_envs=4, physics_threads=1).batch.nthread == 1
-    for bad in (0, -1, 2.0):
-        with pytest.raises(ValueError, match="physics_threads"):
-            HammerEnv(num_envs=4, physics_threads=bad)

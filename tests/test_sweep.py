@@ -157,17 +157,3 @@ def test_submitit_array_requeues_a_preempted_run_from_its_checkpoint(tmp_path):
     table = make_table(runs)
     assert {run.seed for run in runs} == {0, 1} and all(run.complete for run in runs)
     assert table.notes == []
-
-
-def test_local_runs_side_by_side_get_one_physics_thread_each(tmp_path, capsys):
-    """With as many jobs as cores, each local run gets physics_threads = cores // jobs (1
-    here); one job gets every core; an explicit setting is left alone."""
-    cores = len(os.sched_getaffinity(0))
-    argv = ["--root", str(tmp_path), "--tasks", "hammer", "--controllers", "torque"]
-    argv += ["--algorithms", "ppo", "--seeds", "0", "--dry-run"]
-    for jobs, threads in ((cores, 1), (1, cores)):
-        assert sweep.main([*argv, "--jobs", str(jobs)]) == 0
-        assert f"env_settings.physics_threads={threads}" in capsys.readouterr().out
-    assert sweep.main([*argv, "--jobs", "1", "env_settings.physics_threads=3"]) == 0
-    out = capsys.readouterr().out
-    assert "env_settings.physics_threads=3" in out and f"physics_threads={cores}" not in out

@@ -96,10 +96,8 @@ def make_collector(
     """A TorchRL Collector for `total_frames` more steps: on `env` in this process, or with
     `cfg["num_collectors"]` worker processes, each building its own env with its own seed."""
     workers = cfg["num_collectors"]
-    # worker processes share the cores: one physics thread each unless set
-    worker_cfg = {**cfg, "env_settings": {"physics_threads": 1, **cfg["env_settings"]}}
     collector = Collector(
-        partial(make_training_env, worker_cfg, algorithm) if workers else env,
+        partial(make_training_env, cfg, algorithm) if workers else env,
         policy,
         frames_per_batch=cfg["frames_per_batch"],
         total_frames=max(total_frames, cfg["frames_per_batch"]),

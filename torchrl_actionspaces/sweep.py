@@ -384,12 +384,6 @@ def main(argv: list[str] | None = None) -> int:
     slurm.add_argument("--array-parallelism", type=int, default=256)
     slurm.add_argument("--max-requeues", type=int, default=10, help="timeouts before giving up")
     args = parser.parse_args(argv)
-    overrides = list(args.overrides)
-    if args.launcher == "local" and not any("physics_threads=" in o for o in overrides):
-        # runs side by side share the cores: a physics thread waiting for a busy core
-        # stalls every step of its env
-        cores = len(os.sched_getaffinity(0))
-        overrides.append(f"env_settings.physics_threads={max(1, cores // max(args.jobs, 1))}")
 
     try:
         algorithms = parse_list(args.algorithms, ALGORITHMS, "algorithm")
@@ -400,7 +394,7 @@ def main(argv: list[str] | None = None) -> int:
             algorithms,
             parse_seeds(args.seeds),
             parse_frames(args.total_frames, algorithms),
-            overrides,
+            args.overrides,
         )
     except ValueError as error:
         parser.error(str(error))

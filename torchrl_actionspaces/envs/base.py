@@ -17,8 +17,6 @@ r(state) (multiplied by the substep duration 0.01 s here) and the metric.
 
 from __future__ import annotations
 
-import os
-
 import mujoco
 import mujoco.batch
 import numpy as np
@@ -52,10 +50,9 @@ class ArmTaskEnv(EnvBase):
         physics_steps_per_substep: physics steps per 0.01 s substep; the physics
             timestep is 0.01 s / this (1 as released; 5 gives 0.002 s).
         unstable_speed_rad_s: an arm joint faster than this marks the world unstable.
-        physics_threads: threads stepping the worlds (results do not depend on it);
-            default one per core this process may use, at most one per world. Set 1
-            when other processes share the cores: a thread that waits for a busy core
-            stalls every step (the local sweep does this when it runs jobs side by side).
+        physics_threads: threads stepping the worlds (0: one per core). 1 is the default:
+            a second thread only pays on an otherwise idle machine, and halves the speed
+            when another process holds the other core.
     """
 
     scene: str
@@ -75,7 +72,7 @@ class ArmTaskEnv(EnvBase):
         device: str | torch.device = "cpu",
         physics_steps_per_substep: int = 1,
         unstable_speed_rad_s: float = 50.0,
-        physics_threads: int | None = None,
+        physics_threads: int = 1,
     ) -> None:
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -86,10 +83,10 @@ class ArmTaskEnv(EnvBase):
             )
         if not unstable_speed_rad_s > 0:
             raise ValueError(f"unstable_speed_rad_s must be positive, got {unstable_speed_rad_s}")
-        if physics_threads is None:
-            physics_threads = min(len(os.sched_getaffinity(0)), num_envs)
-        if not isinstance(physics_threads, int) or physics_threads < 1:
-            raise ValueError(f"physics_threads must be a positive integer, got {physics_threads!r}")
+        if not isinstance(physics_threads, int) or physics_threads < 0:
+            raise ValueError(
+                f"physics_threads must be a non-negative integer, got {physics_threads!r}"
+            )
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.num_envs = num_envs
         self.physics_steps_per_substep = physics_steps_per_substep
