@@ -50,9 +50,10 @@ class ArmTaskEnv(EnvBase):
         physics_steps_per_substep: physics steps per 0.01 s substep; the physics
             timestep is 0.01 s / this (1 as released; 5 gives 0.002 s).
         unstable_speed_rad_s: an arm joint faster than this marks the world unstable.
-        physics_threads: threads stepping the worlds (0: one per core). 1 is the default:
-            a second thread only pays on an otherwise idle machine, and halves the speed
-            when another process holds the other core.
+        physics_threads: threads stepping the worlds (0: one per core); results do not
+            depend on it. 1, the default, is the fastest but for the torque and joint PD
+            controllers on an otherwise idle machine, and another process holding a core
+            stalls every step of a multi-threaded env.
     """
 
     scene: str

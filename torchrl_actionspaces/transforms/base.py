@@ -144,7 +144,7 @@ class ControllerTransform(Transform):
         """Build the controller's own arm + tool model for `num_envs` worlds.
 
         `timestep_s` is the physics step the inverse dynamics inverts; `threads` compute
-        the model quantities (0: one per core).
+        the model quantities (0: one per core; one is fastest at these batch sizes).
         """
         self.model = robot_model(
             tool, gravity=gravity, timestep_s=timestep_s, mass_scale=self.mass_scale
@@ -256,7 +256,7 @@ class ControllerTransform(Transform):
             gravity=base.gravity,
             num_envs=base.num_envs,
             timestep_s=base.model.opt.timestep,
-            threads=base.batch.nthread,
+            threads=1,
         )
         self._bound_env = base
 
