@@ -40,3 +40,16 @@ def test_relative_rotvec_is_the_log_of_a_times_b_transposed():
     np.testing.assert_allclose(
         relative_rotvec(a[0], b), mat_to_rotvec(a[0] @ b.transpose(0, 2, 1)), atol=1e-13
     )
+
+
+def test_exp_matches_mujoco_axis_angle():
+    """Exp(r) equals MuJoCo's quaternion of (r/|r|, |r|) as a matrix, to 1e-14."""
+    rng = np.random.default_rng(2)
+    for r in [*rng.normal(size=(20, 3)), np.array([1e-10, 0.0, 0.0]), np.zeros(3)]:
+        angle = np.linalg.norm(r)
+        quat, mat = np.empty(4), np.empty(9)
+        axis = r / angle if angle > 0 else np.array([1.0, 0.0, 0.0])
+        mujoco.mju_axisAngle2Quat(quat, axis, angle)
+        mujoco.mju_quat2Mat(mat, quat)
+        np.testing.assert_allclose(rotvec_to_mat(r), mat.reshape(3, 3), atol=1e-14)
+    assert rotvec_to_mat(np.zeros((2, 4, 3))).shape == (2, 4, 3, 3)

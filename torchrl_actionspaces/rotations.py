@@ -14,24 +14,31 @@ import numpy as np
 LOG_NEAR_PI_RAD = 3.0
 
 
-def skew(v: np.ndarray) -> np.ndarray:
-    """(..., 3) -> (..., 3, 3) with skew(v) @ u = v x u."""
-    z = np.zeros(v.shape[:-1])
-    x, y, w = v[..., 0], v[..., 1], v[..., 2]
-    return np.stack(
-        [np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)], -2
-    )
+@numba.njit(cache=True)
+def _exp_rows(r: np.ndarray, out: np.ndarray) -> None:
+    for n in range(r.shape[0]):
+        x, y, z = r[n, 0], r[n, 1], r[n, 2]
+        angle = np.sqrt(x * x + y * y + z * z)
+        if angle < 1e-8:
+            a, b = 1.0, 0.5
+        else:
+            a, b = np.sin(angle) / angle, (1.0 - np.cos(angle)) / angle**2
+        # I + a K + b K^2 with K = skew(r), K^2 = r r^T - |r|^2 I
+        out[n, 0, 0] = 1.0 + b * (x * x - angle * angle)
+        out[n, 1, 1] = 1.0 + b * (y * y - angle * angle)
+        out[n, 2, 2] = 1.0 + b * (z * z - angle * angle)
+        out[n, 0, 1], out[n, 1, 0] = b * x * y - a * z, b * x * y + a * z
+        out[n, 0, 2], out[n, 2, 0] = b * x * z + a * y, b * x * z - a * y
+        out[n, 1, 2], out[n, 2, 1] = b * y * z - a * x, b * y * z + a * x
 
 
 def rotvec_to_mat(r: np.ndarray) -> np.ndarray:
-    """Exp: rotation vector (..., 3) -> rotation matrix (..., 3, 3) (Rodrigues)."""
-    angle = np.linalg.norm(r, axis=-1)[..., None, None]
-    k = skew(r)
-    small = angle < 1e-8
-    safe = np.where(small, 1.0, angle)
-    a = np.where(small, 1.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5, (1.0 - np.cos(safe)) / safe**2)
-    return np.eye(3) + a * k + b * (k @ k)
+    """Exp: rotation vector (..., 3) -> rotation matrix (..., 3, 3), Rodrigues:
+    I + sin(t)/t K + (1 - cos(t))/t^2 K^2 with K = skew(r), t = |r|."""
+    rows = np.ascontiguousarray(r, dtype=np.float64).reshape(-1, 3)
+    out = np.empty((rows.shape[0], 3, 3))
+    _exp_rows(rows, out)
+    return out.reshape(*np.shape(r)[:-1], 3, 3)
 
 
 def mat_to_quat(m: np.ndarray) -> np.ndarray:
