@@ -110,6 +110,7 @@ def main() -> None:
     parser.add_argument("--task", default="hammer")
     parser.add_argument("--controller", default="impedance")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--algorithms", default="ppo,sac", help="comma-separated: ppo, sac")
     parser.add_argument("--ppo-frames", type=int, default=16384)
     parser.add_argument("--sac-frames", type=int, default=3000)
     args = parser.parse_args()
@@ -117,7 +118,9 @@ def main() -> None:
     print(f"{args.task} x {args.controller}; medians of {args.repeats}; env steps/s")
     print("| algorithm | ours | stable-baselines3 | ours / sb3 |")
     print("|---|---|---|---|")
-    for algorithm, frames in (("ppo", args.ppo_frames), ("sac", args.sac_frames)):
+    budgets = {"ppo": args.ppo_frames, "sac": args.sac_frames}
+    for algorithm in args.algorithms.split(","):
+        frames = budgets[algorithm]
         a, b = [], []
         for _ in range(args.repeats):
             a.append(ours(algorithm, args.task, args.controller, frames))

@@ -17,7 +17,7 @@ import torch
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.objectives import SoftUpdate
 
-from torchrl_actionspaces.algorithms.sac import PaperSACLoss, make_sac_networks
+from torchrl_actionspaces.algorithms.sac import PaperSACLoss, collector_policy, make_sac_networks
 from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.defaults import default_reward_scale
 from torchrl_actionspaces.make import make_collector, make_training_env
@@ -42,24 +42,46 @@ def main(argv: list[str]) -> dict:
     )
     loss = PaperSACLoss(actor, qvalue, value, gamma=cfg["gamma"], alpha_init=cfg["alpha_init"])
     target_update = SoftUpdate(loss, tau=cfg["tau"])
-    optim = torch.optim.Adam(loss.parameters(), lr=cfg["lr"])
+    optim = torch.optim.Adam(loss.parameters(), lr=cfg["lr"], fused=True)
     buffer = TensorDictReplayBuffer(
         storage=LazyTensorStorage(cfg["buffer_size"]), batch_size=cfg["batch_size"]
     )
+    # what a transition keeps: what the loss reads, plus the flags the reliability checks read
+    stored_keys = [
+        "observation",
+        "action",
+        ("next", "observation"),
+        ("next", "reward"),
+        ("next", "done"),
+        ("next", "terminated"),
+        ("next", "unstable"),
+    ]
 
     # --- resume, checkpoints ---------------------------------------------------------
     components = {"loss": loss, "optim": optim, "buffer": buffer, "env_transform": env.transform}
     if cfg["resume"]:
         run.resume(components)
+        if len(buffer):  # a buffer written with other keys keeps its own
+            stored_keys = [k for k in buffer.storage[0].keys(True, True) if k != "index"]
 
     # --- training loop -------------------------------------------------------------------
     collector = make_collector(
         cfg,
         "sac",
         env,
-        actor,
+        collector_policy(actor),  # the actor's draws on plain tensors
         cfg["total_frames"] - run.frames,
         init_random_frames=max(cfg["learning_starts"] - run.frames, 0),
+        # in-process: no trajectory ids (unless a resumed buffer holds them), and no copy
+        # of each batch, which is used before the next is collected
+        **(
+            {}
+            if cfg["num_collectors"]
+            else {
+                "track_traj_ids": ("collector", "traj_ids") in stored_keys,
+                "return_same_td": True,
+            }
+        ),
     )
     run.install_signal_handlers()
     run.progress()
@@ -68,7 +90,7 @@ def main(argv: list[str]) -> dict:
     for batch in collector if run.frames < cfg["total_frames"] else []:
         fps = batch.numel() / (time.monotonic() - tic)
         run.record_batch(batch, fps)
-        batch = batch.reshape(-1).exclude("loc", "scale")
+        batch = batch.reshape(-1).select(*stored_keys)
         if cfg["timeout_terminal"]:
             batch["next", "terminated"] = batch["next", "done"].clone()
         batch["next", "reward"] = batch["next", "reward"] * reward_scale
@@ -82,7 +104,8 @@ def main(argv: list[str]) -> dict:
                 sum(v for k, v in losses.items() if k.startswith("loss_")).backward()
                 optim.step()
                 target_update.step()
-            collector.update_policy_weights_()
+            if cfg["num_collectors"]:  # in-process, the collector's policy is the actor
+                collector.update_policy_weights_()
         last = run.stop_requested or run.frames >= cfg["total_frames"]
         if losses is not None and (run.frames % cfg["log_interval"] < batch.numel() or last):
             run.log({k: v.item() for k, v in losses.items() if v.numel() == 1})
