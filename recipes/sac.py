@@ -15,9 +15,13 @@ from pathlib import Path
 
 import torch
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.objectives import SoftUpdate
 
-from torchrl_actionspaces.algorithms.sac import PaperSACLoss, collector_policy, make_sac_networks
+from torchrl_actionspaces.algorithms.sac import (
+    PaperSACLoss,
+    PolyakUpdate,
+    collector_policy,
+    make_sac_networks,
+)
 from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.defaults import default_reward_scale
 from torchrl_actionspaces.make import make_collector, make_training_env
@@ -41,7 +45,7 @@ def main(argv: list[str]) -> dict:
         env.observation_spec["observation"].shape[-1], env.action_spec, cfg["hidden"]
     )
     loss = PaperSACLoss(actor, qvalue, value, gamma=cfg["gamma"], alpha_init=cfg["alpha_init"])
-    target_update = SoftUpdate(loss, tau=cfg["tau"])
+    target_update = PolyakUpdate(loss, tau=cfg["tau"])
     optim = torch.optim.Adam(loss.parameters(), lr=cfg["lr"], fused=True)
     buffer = TensorDictReplayBuffer(
         storage=LazyTensorStorage(cfg["buffer_size"]), batch_size=cfg["batch_size"]

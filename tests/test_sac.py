@@ -5,22 +5,31 @@ from pathlib import Path
 import pytest
 import torch
 from torchrl.modules import TanhNormal
+from torchrl.objectives import SoftUpdate
 
-from torchrl_actionspaces.algorithms.sac import PaperSACLoss, make_sac_networks
+from torchrl_actionspaces.algorithms.sac import PaperSACLoss, PolyakUpdate, make_sac_networks
 from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.make import make_training_env
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 
 
-@pytest.fixture(scope="module")
-def loss_and_batch():
-    env = make_training_env(load_config(RECIPES / "sac.yaml", []), "sac")
+def make_loss(env) -> PaperSACLoss:
     torch.manual_seed(0)
     actor, qvalue, value = make_sac_networks(
         env.observation_spec["observation"].shape[-1], env.action_spec, 64
     )
-    loss = PaperSACLoss(actor, qvalue, value, gamma=0.99, alpha_init=0.5)
+    return PaperSACLoss(actor, qvalue, value, gamma=0.99, alpha_init=0.5)
+
+
+@pytest.fixture(scope="module")
+def env():
+    return make_training_env(load_config(RECIPES / "sac.yaml", []), "sac")
+
+
+@pytest.fixture(scope="module")
+def loss_and_batch(env):
+    loss = make_loss(env)
     with torch.no_grad():  # a target V' and an entropy coefficient away from their inits
         loss.target_value_network_params.apply_(lambda t: t.add_(0.05 * torch.randn_like(t)))
         loss.log_alpha.fill_(-0.3)
@@ -64,3 +73,21 @@ def test_squashed_sample_matches_tanh_normal(loss_and_batch):
     fast_action, fast_log_prob = loss._squashed_sample(loc, scale)
     torch.testing.assert_close(fast_action, action)
     torch.testing.assert_close(fast_log_prob, log_prob, rtol=1e-5, atol=1e-4)
+
+
+def test_polyak_update_matches_soft_update(env):
+    """PolyakUpdate moves the target V' exactly as TorchRL's SoftUpdate does."""
+    loss = make_loss(env)
+    soft, polyak = SoftUpdate(loss, tau=0.005), PolyakUpdate(loss, tau=0.005)
+    with torch.no_grad():
+        loss.value_network_params.apply_(lambda p: p.add_(torch.randn_like(p)))
+    start = loss.target_value_network_params.clone()
+    for _ in range(3):
+        soft.step()
+    expected = loss.target_value_network_params.clone()
+    loss.target_value_network_params.update_(start)
+    for _ in range(3):
+        polyak.step()
+    assert (loss.target_value_network_params != start).any()
+    for key, value in expected.items(True, True):
+        torch.testing.assert_close(loss.target_value_network_params.get(key), value, rtol=0, atol=0)

@@ -22,7 +22,7 @@ from tensordict.nn.probabilistic import interaction_type
 from torch import Tensor, nn
 from torchrl.data import TensorSpec
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
-from torchrl.objectives import SACLoss, ValueEstimators
+from torchrl.objectives import SACLoss, SoftUpdate, ValueEstimators
 
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 
@@ -184,24 +184,39 @@ class PaperSACLoss(SACLoss):
     def _squashed_sample(self, loc: Tensor, scale: Tensor) -> tuple[Tensor, Tensor]:
         return squashed_normal_sample(loc, scale, self._action_mid, self._action_half)
 
+    def _layers(self, name: str) -> list[tuple[Tensor, Tensor]]:
+        """(weight, bias) of each linear layer of `<name>_network_params`: the leaves
+        themselves (updated in place by the optimiser, SoftUpdate and load_state_dict),
+        looked up once; `_apply` (.to() and the like, which may replace them) clears this."""
+        cache = self.__dict__.setdefault("_layer_cache", {})
+        if name not in cache:
+            params = getattr(self, f"{name}_network_params")
+            cache[name] = [
+                (params.get(("module", i, "weight")), params.get(("module", i, "bias")))
+                for i in ("0", "2", "4")
+            ]
+        return cache[name]
+
+    def _apply(self, *args, **kwargs):
+        self.__dict__.pop("_layer_cache", None)
+        return super()._apply(*args, **kwargs)
+
     @staticmethod
-    def _q(params: TensorDictBase, obs: Tensor, action: Tensor) -> Tensor:
+    def _q(layers: list[tuple[Tensor, Tensor]], obs: Tensor, action: Tensor) -> Tensor:
         """Both Q networks at once: obs, action [2, B, .] -> Q [2, B]."""
         x = torch.cat([obs, action], -1)
-        for i in ("0", "2", "4"):
-            layer = params["module", i]
-            x = torch.baddbmm(layer["bias"].unsqueeze(-2), x, layer["weight"].transpose(-1, -2))
-            if i != "4":
+        for i, (weight, bias) in enumerate(layers):
+            x = torch.baddbmm(bias.unsqueeze(-2), x, weight.transpose(-1, -2))
+            if i < len(layers) - 1:
                 x = F.relu(x)
         return x.squeeze(-1)
 
     @staticmethod
-    def _v(params: TensorDictBase, obs: Tensor) -> Tensor:
+    def _v(layers: list[tuple[Tensor, Tensor]], obs: Tensor) -> Tensor:
         x = obs
-        for i in ("0", "2", "4"):
-            layer = params["module", i]
-            x = F.linear(x, layer["weight"], layer["bias"])
-            if i != "4":
+        for i, (weight, bias) in enumerate(layers):
+            x = F.linear(x, weight, bias)
+            if i < len(layers) - 1:
                 x = F.relu(x)
         return x.squeeze(-1)
 
@@ -213,17 +228,17 @@ class PaperSACLoss(SACLoss):
         batch = obs.shape[0]
         nets = self.num_qvalue_nets
         alpha = self._alpha
-        q_params = self.qvalue_network_params
+        q_layers = self._layers("qvalue")
         # Q: each network on its half of the batch, towards r + gamma (1 - term) V'(s')
         with torch.no_grad():
             next_value = self._v(
-                self.target_value_network_params, tensordict.get(("next", "observation"))
+                self._layers("target_value"), tensordict.get(("next", "observation"))
             )
             target = (reward + self.gamma * (~terminated).int() * next_value.unsqueeze(-1)).squeeze(
                 -1
             )
         q_pred = self._q(
-            q_params,
+            q_layers,
             obs.reshape(nets, -1, obs.shape[-1]),
             action.reshape(nets, -1, action.shape[-1]),
         )
@@ -234,12 +249,12 @@ class PaperSACLoss(SACLoss):
             value_action, value_log_prob = self._squashed_sample(loc.detach(), scale.detach())
         policy_action, log_prob = self._squashed_sample(loc, scale)
         q_min = self._q(
-            q_params.detach(),
+            [(weight.detach(), bias.detach()) for weight, bias in q_layers],
             torch.cat([obs, obs]).expand(nets, -1, -1),
             torch.cat([value_action, policy_action]).expand(nets, -1, -1),
         ).min(0)[0]
         value_target = q_min[:batch].detach() - alpha * value_log_prob
-        loss_value = F.mse_loss(self._v(self.value_network_params, obs), value_target)
+        loss_value = F.mse_loss(self._v(self._layers("value"), obs), value_target)
         loss_actor = (alpha * log_prob - q_min[batch:]).mean()
         log_prob = log_prob.detach()
         loss_alpha = (-self.log_alpha * (log_prob + self.target_entropy)).mean()
@@ -254,3 +269,21 @@ class PaperSACLoss(SACLoss):
             },
             batch_size=[],
         )
+
+
+class PolyakUpdate(SoftUpdate):
+    """TorchRL's SoftUpdate (target <- (1 - tau) target + tau source) as one foreach
+    lerp over all target leaves instead of one TensorDict operation per network."""
+
+    def step(self) -> None:
+        if not self.initialized:
+            raise RuntimeError("PolyakUpdate must be initialized (init_()) before step()")
+        pairs = self.__dict__.get("_pairs")
+        if pairs is None:
+            sources, targets = [], []
+            for key, source in self._sources.items(True, True):
+                key = key if isinstance(key, tuple) else (key,)
+                sources.append(source.data)
+                targets.append(self._targets.get(("target_" + key[0], *key[1:])).data)
+            pairs = self.__dict__["_pairs"] = (targets, sources)
+        torch._foreach_lerp_(*pairs, 1 - self.eps)
