@@ -83,12 +83,13 @@ def squashed_normal_sample(
     standard-normal draw), without building the distribution object."""
     noise = torch.empty_like(loc).normal_()
     preimage = loc + noise * scale
-    squashed = torch.tanh(preimage)
-    limit = 1.0 - torch.finfo(squashed.dtype).resolution  # TorchRL's safe tanh
-    action = squashed.clamp(-limit, limit) * half + mid
-    normal_log_prob = -((noise * scale) ** 2) / (2 * scale**2) - scale.log() - _HALF_LOG_2PI
-    log_det = 2.0 * (math.log(2.0) - preimage - F.softplus(-2.0 * preimage)) + half.log()
-    return action, (normal_log_prob - log_det).sum(-1)
+    limit = 1.0 - torch.finfo(loc.dtype).resolution  # TorchRL's safe tanh
+    action = torch.tanh(preimage).clamp(-limit, limit) * half + mid
+    # log N(preimage; loc, scale) - log |d action / d preimage|, with torch's
+    # log(1 - tanh(x)^2) = 2 (log 2 - x - softplus(-2 x)); constants summed apart
+    terms = 2.0 * (preimage + F.softplus(-2.0 * preimage)) - 0.5 * noise.square() - scale.log()
+    constant = loc.shape[-1] * (_HALF_LOG_2PI + 2.0 * math.log(2.0)) + half.log().sum()
+    return action, terms.sum(-1) - constant
 
 
 class SquashedGaussianPolicy(nn.Module):
