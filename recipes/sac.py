@@ -19,7 +19,7 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl_actionspaces.algorithms.sac import (
     PaperSACLoss,
     PolyakUpdate,
-    collector_policy,
+    SquashedGaussianPolicy,
     make_sac_networks,
 )
 from torchrl_actionspaces.config import load_config
@@ -73,7 +73,7 @@ def main(argv: list[str]) -> dict:
         cfg,
         "sac",
         env,
-        collector_policy(actor),  # the actor's draws on plain tensors
+        SquashedGaussianPolicy(actor),  # the actor's draws on plain tensors
         cfg["total_frames"] - run.frames,
         init_random_frames=max(cfg["learning_starts"] - run.frames, 0),
         # in-process: no trajectory ids (unless a resumed buffer holds them), and no copy

@@ -4,10 +4,16 @@ from pathlib import Path
 
 import pytest
 import torch
+from tensordict.nn import InteractionType, set_interaction_type
 from torchrl.modules import TanhNormal
 from torchrl.objectives import SoftUpdate
 
-from torchrl_actionspaces.algorithms.sac import PaperSACLoss, PolyakUpdate, make_sac_networks
+from torchrl_actionspaces.algorithms.sac import (
+    PaperSACLoss,
+    PolyakUpdate,
+    SquashedGaussianPolicy,
+    make_sac_networks,
+)
 from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.make import make_training_env
 
@@ -91,3 +97,21 @@ def test_polyak_update_matches_soft_update(env):
     assert (loss.target_value_network_params != start).any()
     for key, value in expected.items(True, True):
         torch.testing.assert_close(loss.target_value_network_params.get(key), value, rtol=0, atol=0)
+
+
+def test_collector_policy_acts_as_the_actor(env):
+    """SquashedGaussianPolicy draws what the ProbabilisticActor draws (same seed), and
+    outside random exploration gives the actor's deterministic action."""
+    torch.manual_seed(0)
+    actor, _, _ = make_sac_networks(
+        env.observation_spec["observation"].shape[-1], env.action_spec, 64
+    )
+    policy = SquashedGaussianPolicy(actor)
+    td = env.reset()
+    for mode in (InteractionType.RANDOM, InteractionType.DETERMINISTIC):
+        with set_interaction_type(mode):
+            torch.manual_seed(3)
+            expected = actor(td.clone())["action"]
+            torch.manual_seed(3)
+            action = policy(td.clone())["action"]
+        torch.testing.assert_close(action, expected)

@@ -17,7 +17,12 @@ import math
 import torch
 import torch.nn.functional as F
 from tensordict import TensorDict, TensorDictBase
-from tensordict.nn import InteractionType, NormalParamExtractor, TensorDictModule
+from tensordict.nn import (
+    InteractionType,
+    NormalParamExtractor,
+    TensorDictModule,
+    TensorDictModuleBase,
+)
 from tensordict.nn.probabilistic import interaction_type
 from torch import Tensor, nn
 from torchrl.data import TensorSpec
@@ -92,34 +97,29 @@ def squashed_normal_sample(
     return action, terms.sum(-1) - constant
 
 
-class SquashedGaussianPolicy(nn.Module):
-    """The actor's policy for collection, observation -> action, on plain tensors: a draw
-    of its TanhNormal under random exploration (the collector's; the same draw
-    ProbabilisticActor makes), otherwise TanhNormal's deterministic sample (the squashed
-    mean, the actor's default). It shares the
-    actor's network and parameters."""
+class SquashedGaussianPolicy(TensorDictModuleBase):
+    """The actor's policy for the collector, "observation" -> "action", on plain tensors
+    (no distribution objects, no TensorDictModule dispatch): a draw of its TanhNormal
+    under random exploration (the collector's; the same draw ProbabilisticActor makes),
+    otherwise TanhNormal's deterministic sample (the squashed mean, the actor's default).
+    It shares the actor's network and parameters."""
 
     def __init__(self, actor: ProbabilisticActor) -> None:
         super().__init__()
+        self.in_keys, self.out_keys = ["observation"], ["action"]
         self.net = actor.module[0].module  # observation -> (loc, scale)
         bound = actor.module[1].distribution_kwargs
         self.register_buffer("action_mid", (bound["high"] + bound["low"]) / 2, persistent=False)
         self.register_buffer("action_half", (bound["high"] - bound["low"]) / 2, persistent=False)
 
-    def forward(self, observation: Tensor) -> Tensor:
-        loc, scale = self.net(observation)
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        loc, scale = self.net(tensordict.get("observation"))
         if interaction_type() is InteractionType.RANDOM:
-            return squashed_normal_sample(loc, scale, self.action_mid, self.action_half)[0]
-        limit = 1.0 - torch.finfo(loc.dtype).resolution
-        return torch.tanh(loc).clamp(-limit, limit) * self.action_half + self.action_mid
-
-
-def collector_policy(actor: ProbabilisticActor) -> TensorDictModule:
-    """`actor` as a lean TensorDictModule ("observation" -> "action") for the collector:
-    the same network and draws without the distribution objects."""
-    return TensorDictModule(
-        SquashedGaussianPolicy(actor), in_keys=["observation"], out_keys=["action"]
-    )
+            action = squashed_normal_sample(loc, scale, self.action_mid, self.action_half)[0]
+        else:
+            limit = 1.0 - torch.finfo(loc.dtype).resolution
+            action = torch.tanh(loc).clamp(-limit, limit) * self.action_half + self.action_mid
+        return tensordict.set("action", action)
 
 
 class PaperSACLoss(SACLoss):
