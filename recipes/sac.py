@@ -94,7 +94,7 @@ def main(argv: list[str]) -> dict:
     for batch in collector if run.frames < cfg["total_frames"] else []:
         fps = batch.numel() / (time.monotonic() - tic)
         run.record_batch(batch, fps)
-        batch = batch.reshape(-1).select(*stored_keys)
+        batch = batch.select(*stored_keys).reshape(-1)
         if cfg["timeout_terminal"]:
             batch["next", "terminated"] = batch["next", "done"].clone()
         batch["next", "reward"] = batch["next", "reward"] * reward_scale
