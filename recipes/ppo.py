@@ -16,7 +16,7 @@ from pathlib import Path
 import torch
 from torchrl.objectives.value import GAE
 
-from torchrl_actionspaces.algorithms.ppo import PaperPPOLoss, make_ppo_actor_critic
+from torchrl_actionspaces.algorithms.ppo import GaussianPolicy, PaperPPOLoss, make_ppo_actor_critic
 from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.make import make_collector, make_training_env
 from torchrl_actionspaces.runs import Run, seed_everything, stable_transitions
@@ -59,7 +59,7 @@ def main(argv: list[str]) -> dict:
         cfg,
         "ppo",
         env,
-        actor,
+        GaussianPolicy(actor),  # the actor's draws, without the distribution objects
         cfg["total_frames"] - run.frames,
     )
     run.install_signal_handlers()

@@ -18,7 +18,14 @@ from __future__ import annotations
 import math
 
 import torch
-from tensordict.nn import AddStateIndependentNormalScale, TensorDictModule
+from tensordict import TensorDictBase
+from tensordict.nn import (
+    AddStateIndependentNormalScale,
+    InteractionType,
+    TensorDictModule,
+    TensorDictModuleBase,
+)
+from tensordict.nn.probabilistic import interaction_type
 from torch import nn
 from torchrl.data import TensorSpec
 from torchrl.modules import MLP, IndependentNormal, ProbabilisticActor, ValueOperator
@@ -71,6 +78,31 @@ def make_ppo_actor_critic(
     )
     critic = ValueOperator(value_mlp, in_keys=["observation"])
     return actor, critic
+
+
+class GaussianPolicy(TensorDictModuleBase):
+    """The actor for the collector, "observation" -> "action", "action_log_prob", on plain
+    tensors (no distribution objects): under random exploration a = loc + scale eps,
+    eps ~ N(0, I) (the draw IndependentNormal makes), log pi(a) = sum(-eps^2 / 2 - log scale
+    - log(2 pi) / 2); otherwise a = loc. It shares the actor's network and parameters."""
+
+    def __init__(self, actor: ProbabilisticActor) -> None:
+        super().__init__()
+        self.in_keys, self.out_keys = ["observation"], ["action", "action_log_prob"]
+        self.net = actor.module[0].module  # observation -> (loc, scale)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        loc, scale = self.net(tensordict.get("observation"))
+        if interaction_type() is InteractionType.RANDOM:
+            noise = torch.empty_like(loc).normal_()
+            action = loc + noise * scale
+            log_prob = (-0.5 * noise**2 - scale.log() - _HALF_LOG_2PI).sum(-1)
+        else:
+            action, log_prob = loc, (-scale.log() - _HALF_LOG_2PI).sum(-1)
+        return tensordict.set("action", action).set("action_log_prob", log_prob)
+
+
+_HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 
 
 class PaperPPOLoss(ClipPPOLoss):
