@@ -225,12 +225,19 @@ class ControllerTransform(Transform):
         self, setpoint: tuple[np.ndarray, ...], q: np.ndarray, qdot: np.ndarray
     ) -> np.ndarray:
         """Clipped joint torque (N m) at (q, qdot) for the held setpoint."""
-        u = self.control(setpoint, self.robot_state(q, qdot))
+        return self._clipped(self.control(setpoint, self.robot_state(q, qdot)))
+
+    def _clipped(self, u: np.ndarray) -> np.ndarray:
         return np.clip(u, -self.torque_limit_nm, self.torque_limit_nm)
 
     def setpoint_from(self, action: np.ndarray, q: np.ndarray, qdot: np.ndarray):
         """Setpoint from a policy action (N, action_dim), clipped to the bound (PPO's
         Gaussian samples may exceed it), and the state (q, qdot) at t_k."""
+        return self._setpoint_and_state(action, q, qdot)[0]
+
+    def _setpoint_and_state(
+        self, action: np.ndarray, q: np.ndarray, qdot: np.ndarray
+    ) -> tuple[tuple[np.ndarray, ...], RobotState]:
         action = np.asarray(action, dtype=np.float64)
         expected = (q.shape[0], self.action_dim)
         if action.shape != expected:
@@ -240,7 +247,8 @@ class ControllerTransform(Transform):
             )
         check_finite(action, f"{type(self).__name__} action")
         action = np.clip(action, -self.bound, self.bound)
-        return self.setpoint(action, self.robot_state(q, qdot))
+        state = self.robot_state(q, qdot)
+        return self.setpoint(action, state), state
 
     # --- TorchRL plumbing -------------------------------------------------------------
     def set_container(self, container) -> None:
@@ -273,10 +281,11 @@ class ControllerTransform(Transform):
         the state now, the first `substeps - 1` substeps run; returns the torque of the
         last substep, which the caller applies."""
         q, qdot = base.qpos[:, :NUM_JOINTS], base.qvel[:, :NUM_JOINTS]
-        setpoint = self.setpoint_from(action, q, qdot)
+        setpoint, state = self._setpoint_and_state(action, q, qdot)  # the state at t_k
         for _ in range(self.substeps - 1):  # the base env clips to the torque limits
-            base.substep(self.control(setpoint, self.robot_state(q, qdot)))
-        return self.torque(setpoint, q, qdot)
+            base.substep(self.control(setpoint, state))
+            state = self.robot_state(q, qdot)
+        return self._clipped(self.control(setpoint, state))
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         base = self._base_env()
