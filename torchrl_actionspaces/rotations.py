@@ -119,16 +119,6 @@ def relative_rotvec(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
-    """Unit quaternion (..., 4) -> rotation vector (..., 3), the shorter way round."""
-    q = np.where(q[..., :1] < 0, -q, q)
-    v = q[..., 1:]
-    s = np.linalg.norm(v, axis=-1, keepdims=True)
-    angle = 2 * np.arctan2(s, q[..., :1])
-    scale = np.where(s < 1e-12, 2.0, angle / np.maximum(s, 1e-300))
-    return v * scale
-
-
 @numba.njit(cache=True)
 def _aligning_rows(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
     for n in range(a.shape[0]):
