@@ -1,10 +1,12 @@
-"""PPO on one task x controller cell, as in the paper.
+"""PPO on one task x controller cell, as in the paper, one agent per seed in one process.
 
     python recipes/ppo.py task=hammer controller=impedance seed=0 total_frames=20000 \
         logger.backend=csv output_dir=runs/demo
+    python recipes/ppo.py task=hammer controller=joint_pd seeds=0-4 output_dir=runs/pd
 
 Settings live in ppo.yaml beside this file; any key can be overridden as key=value.
-Writes logs, checkpoints, episodes.csv and summary.json into output_dir.
+Each seed k trains its own agent on its own block of worlds and writes logs,
+checkpoints, episodes.csv and summary.json into output_dir/seed<k>.
 """
 
 from __future__ import annotations
@@ -14,15 +16,24 @@ import time
 from pathlib import Path
 
 import torch
-from torchrl.objectives.value import GAE
+from torchrl.objectives.value.functional import generalized_advantage_estimate
 
-from torchrl_actionspaces.algorithms.ppo import GaussianPolicy, PaperPPOLoss, make_ppo_actor_critic
-from torchrl_actionspaces.config import load_config
+from torchrl_actionspaces.algorithms.ensemble import AgentGenerators, clip_grad_norm_per_agent
+from torchrl_actionspaces.algorithms.ppo import (
+    PPOAgents,
+    PPOAgentsPolicy,
+    make_ppo_actor_critic,
+    ppo_agents_loss,
+)
+from torchrl_actionspaces.config import config_seeds, load_config
 from torchrl_actionspaces.make import make_collector, make_training_env
-from torchrl_actionspaces.runs import Run, seed_everything, stable_transitions
+from torchrl_actionspaces.runs import AgentRuns, EnvState, seed_everything
+
+LOSS_TERMS = ("loss_objective", "loss_entropy", "loss_critic")
 
 
-def main(argv: list[str]) -> dict:
+def main(argv: list[str]) -> list[dict]:
+    """Train one agent per seed; return each seed's summary."""
     # --- settings ---------------------------------------------------------------------
     cfg = load_config(Path(__file__).with_suffix(".yaml"), argv)
     for key in ("frames_per_batch", "num_envs", "epochs", "num_minibatches"):
@@ -30,27 +41,27 @@ def main(argv: list[str]) -> dict:
             raise ValueError(f"{key} must be positive, got {cfg[key]}")
     if cfg["frames_per_batch"] % cfg["num_envs"]:
         raise ValueError("frames_per_batch must be a multiple of num_envs")
-    seed_everything(cfg["seed"])
+    seeds = config_seeds(cfg)
     torch.set_num_threads(cfg["torch_threads"])
 
-    # --- environment and networks --------------------------------------------------------
-    env = make_training_env(cfg, "ppo")
-    run = Run(cfg, "ppo")
-    actor, critic = make_ppo_actor_critic(
-        env.observation_spec["observation"].shape[-1], env.action_spec, cfg["hidden"]
-    )
-    loss = PaperPPOLoss(
-        actor,
-        critic,
-        clip_epsilon=cfg["clip_epsilon"],
-        ent_coef=cfg["ent_coef"],
-        vf_coef=cfg["vf_coef"],
-    )
-    gae = GAE(gamma=cfg["gamma"], lmbda=cfg["gae_lambda"], value_network=critic)
-    optim = torch.optim.Adam(loss.parameters(), lr=cfg["lr"], eps=1e-5)
+    # --- environment and networks: agent k's built from its own seed ------------------
+    env = make_training_env(cfg, "ppo", seeds)
+    run = AgentRuns(cfg, "ppo", seeds)
+    generators = AgentGenerators(len(seeds))
+    actors, critics = [], []
+    for k, seed in enumerate(seeds):
+        seed_everything(seed)
+        actor, critic = make_ppo_actor_critic(
+            env.observation_spec["observation"].shape[-1], env.action_spec, cfg["hidden"]
+        )
+        actors.append(actor)
+        critics.append(critic)
+        generators.fork(k)  # agent k's later draws continue its own stream
+    agents = PPOAgents(actors, critics)
+    optim = torch.optim.Adam(agents.parameters(), lr=cfg["lr"], eps=1e-5)
 
     # --- resume, checkpoints ---------------------------------------------------------
-    components = {"loss": loss, "optim": optim, "env_transform": env.transform}
+    components = {"agents": agents, "optim": optim, "generators": generators, "env": EnvState(env)}
     if cfg["resume"]:
         run.resume(components)
 
@@ -59,36 +70,83 @@ def main(argv: list[str]) -> dict:
         cfg,
         "ppo",
         env,
-        GaussianPolicy(actor),  # the actor's draws, without the distribution objects
+        PPOAgentsPolicy(agents, generators),
         cfg["total_frames"] - run.frames,
+        num_agents=len(seeds),
     )
+    num_agents = len(seeds)
     run.install_signal_handlers()
     run.progress()
     tic = time.monotonic()
-    for batch in collector if run.frames < cfg["total_frames"] else []:
-        fps = batch.numel() / (time.monotonic() - tic)
-        run.record_batch(batch, fps)
-        if cfg["timeout_terminal"]:
-            batch["next", "terminated"] = batch["next", "done"].clone()
+    for batch in collector if not run.done else []:
+        fps = batch.numel() / num_agents / (time.monotonic() - tic)
+        reached = run.record_batch(batch, fps)
+        # GAE per env row, with V from each agent's own value network; time-limit ends
+        # count as terminal when timeout_terminal
         with torch.no_grad():
-            gae(batch)
-        flat = stable_transitions(batch.reshape(-1))
+            obs = batch["observation"].reshape(num_agents, -1, batch["observation"].shape[-1])
+            next_obs = batch["next", "observation"].reshape(obs.shape)
+            value = agents.value(obs).reshape(*batch.shape, 1)
+            next_value = agents.value(next_obs).reshape(*batch.shape, 1)
+            done = batch["next", "done"]
+            terminated = done if cfg["timeout_terminal"] else batch["next", "terminated"]
+            advantage, value_target = generalized_advantage_estimate(
+                cfg["gamma"],
+                cfg["gae_lambda"],
+                value,
+                next_value,
+                batch["next", "reward"],
+                done=done,
+                terminated=terminated,
+            )
+        flat = {  # [K, n T, ...] per agent; unstable transitions masked out of the loss
+            "observation": obs,
+            "action": batch["action"].reshape(num_agents, -1, batch["action"].shape[-1]),
+            "action_log_prob": batch["action_log_prob"].reshape(num_agents, -1),
+            "advantage": advantage.reshape(num_agents, -1),
+            "state_value": value.reshape(num_agents, -1),
+            "value_target": value_target.reshape(num_agents, -1),
+        }
+        stable = ~batch["next", "unstable"].reshape(num_agents, -1)
+        for value in flat.values():
+            stable &= torch.isfinite(value).reshape(num_agents, stable.shape[1], -1).all(-1)
+        rows = stable.shape[1]
         for _ in range(cfg["epochs"]):
-            for index in torch.randperm(flat.shape[0]).chunk(cfg["num_minibatches"]):
-                losses = loss(flat[index])
+            order = torch.stack([torch.randperm(rows, generator=g) for g in generators.generators])
+            for index in order.chunk(cfg["num_minibatches"], dim=1):
+                minibatch = {k: v.gather(1, _expand(index, v)) for k, v in flat.items()}
+                mask = stable.gather(1, index)
+                minibatch["mask"] = None if mask.all() else mask
+                losses = ppo_agents_loss(
+                    agents,
+                    minibatch,
+                    clip_epsilon=cfg["clip_epsilon"],
+                    ent_coef=cfg["ent_coef"],
+                    vf_coef=cfg["vf_coef"],
+                )
                 optim.zero_grad()
-                PaperPPOLoss.total(losses).backward()
-                torch.nn.utils.clip_grad_norm_(loss.parameters(), cfg["max_grad_norm"])
+                sum(losses[term] for term in LOSS_TERMS).sum().backward()
+                clip_grad_norm_per_agent(list(agents.parameters()), cfg["max_grad_norm"])
                 optim.step()
-        collector.update_policy_weights_()
-        run.log({k: v.item() for k, v in losses.items() if v.numel() == 1})
-        if run.checkpoint_due() or run.stop_requested or run.frames >= cfg["total_frames"]:
+        run.log({key: value.detach() for key, value in losses.items()})
+        if reached:  # these agents stop here: their last checkpoint and summary
+            run.save_checkpoint(components, agents=reached)
+            run.finish(reached, reason="criterion")
+        if run.checkpoint_due() or run.stop_requested or run.done:
             run.save_checkpoint(components)
-        if run.stop_requested or run.frames >= cfg["total_frames"]:
+        if run.stop_requested or run.done:
             break
         tic = time.monotonic()
     collector.shutdown()
-    return run.finish()
+    run.finish()
+    return run.summaries
+
+
+def _expand(index: torch.Tensor, value: torch.Tensor) -> torch.Tensor:
+    """index [K, M] broadcast to gather rows of value [K, N, ...]."""
+    return index.reshape(*index.shape, *[1] * (value.ndim - 2)).expand(
+        *index.shape, *value.shape[2:]
+    )
 
 
 if __name__ == "__main__":

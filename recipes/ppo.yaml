@@ -2,13 +2,14 @@
 # Override any key on the command line: python recipes/ppo.py task=hammer lr=1e-3
 task: hammer               # peg_insertion | hammer | pushing
 controller: impedance      # torque | joint_pd | inverse_dynamics | impedance
-seed: 0
-total_frames: 1000000      # environment (policy) steps, summed over envs
-output_dir: runs/ppo_hammer_impedance_seed0
+seed: 0                    # one agent; seeds overrides it
+seeds: null                # e.g. 0-4 or 0,3,7: one agent per seed in this process
+total_frames: 1000000      # environment (policy) steps per agent, summed over its envs
+output_dir: runs/ppo_hammer_impedance  # seed<k>/ inside for each seed
 resume: false              # continue from the latest checkpoint in output_dir
 
-num_envs: 8                # envs batched in one process (released: 8)
-frames_per_batch: 2048     # environment steps per update (8 envs x 256 steps)
+num_envs: 8                # envs per agent, all batched in one env (released: 8)
+frames_per_batch: 2048     # environment steps per agent per update (8 envs x 256 steps)
 lr: 2.5e-4                 # paper (released configs: 1e-3)
 gamma: 1.0
 gae_lambda: 0.95
@@ -27,6 +28,7 @@ env_settings: {}           # task env settings (hole_clearance_m, physics_steps_
 
 window: 100                # episodes in the rolling score
 criterion: 0.8             # success criterion on the rolling score
+stop_at_criterion: false   # an agent stops (summary written) once it reaches the criterion
 checkpoint_interval: 50000 # environment steps between checkpoints
 num_collectors: 0          # 0: collect in this process; k: k worker processes
 torch_threads: 1           # intra-op threads; small networks run fastest on one

@@ -1,10 +1,14 @@
-"""SAC (first version, with a state-value network) on one task x controller cell.
+"""SAC (first version, with a state-value network) on one task x controller cell, one
+agent per seed in one process.
 
     python recipes/sac.py task=hammer controller=impedance seed=0 total_frames=20000 \
         logger.backend=csv output_dir=runs/demo
+    python recipes/sac.py task=hammer controller=torque seeds=0-4 output_dir=runs/torque
 
 Settings live in sac.yaml beside this file; any key can be overridden as key=value.
-Writes logs, checkpoints (with the replay buffer), episodes.csv and summary.json.
+Each seed k trains its own agent on its own world with its own replay buffer and writes
+logs, checkpoints (with its replay buffer), episodes.csv and summary.json into
+output_dir/seed<k>.
 """
 
 from __future__ import annotations
@@ -14,112 +18,125 @@ import time
 from pathlib import Path
 
 import torch
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
+from torchrl_actionspaces.algorithms.ensemble import AgentGenerators
 from torchrl_actionspaces.algorithms.sac import (
-    PaperSACLoss,
-    PolyakUpdate,
-    SquashedGaussianPolicy,
+    AgentReplayBuffer,
+    SACAgents,
+    SACAgentsPolicy,
     make_sac_networks,
+    sac_agents_loss,
 )
-from torchrl_actionspaces.config import load_config
+from torchrl_actionspaces.config import config_seeds, load_config
 from torchrl_actionspaces.defaults import default_reward_scale
 from torchrl_actionspaces.make import make_collector, make_training_env
-from torchrl_actionspaces.runs import Run, seed_everything, stable_transitions
+from torchrl_actionspaces.runs import AgentRuns, EnvState, seed_everything
+
+LOSS_TERMS = ("loss_actor", "loss_qvalue", "loss_value", "loss_alpha")
 
 
-def main(argv: list[str]) -> dict:
+def main(argv: list[str]) -> list[dict]:
+    """Train one agent per seed; return each seed's summary."""
     # --- settings ---------------------------------------------------------------------
     cfg = load_config(Path(__file__).with_suffix(".yaml"), argv)
     for key in ("frames_per_batch", "num_envs", "batch_size", "buffer_size"):
         if cfg[key] <= 0:
             raise ValueError(f"{key} must be positive, got {cfg[key]}")
     reward_scale = cfg["reward_scale"] or default_reward_scale(cfg["task"], "sac")
-    seed_everything(cfg["seed"])
+    seeds = config_seeds(cfg)
+    num_agents = len(seeds)
     torch.set_num_threads(cfg["torch_threads"])
 
-    # --- environment, networks, replay buffer ------------------------------------------
-    env = make_training_env(cfg, "sac")
-    run = Run(cfg, "sac")
-    actor, qvalue, value = make_sac_networks(
-        env.observation_spec["observation"].shape[-1], env.action_spec, cfg["hidden"]
-    )
-    loss = PaperSACLoss(actor, qvalue, value, gamma=cfg["gamma"], alpha_init=cfg["alpha_init"])
-    target_update = PolyakUpdate(loss, tau=cfg["tau"])
-    optim = torch.optim.Adam(loss.parameters(), lr=cfg["lr"], fused=True)
-    buffer = TensorDictReplayBuffer(
-        storage=LazyTensorStorage(cfg["buffer_size"]), batch_size=cfg["batch_size"]
-    )
-    # what a transition keeps: what the loss reads, plus the flags the reliability checks read
-    stored_keys = [
-        "observation",
-        "action",
-        ("next", "observation"),
-        ("next", "reward"),
-        ("next", "done"),
-        ("next", "terminated"),
-        ("next", "unstable"),
-    ]
+    # --- environment, networks (agent k's from its own seed), replay buffers ---------
+    env = make_training_env(cfg, "sac", seeds)
+    run = AgentRuns(cfg, "sac", seeds)
+    generators = AgentGenerators(num_agents)
+    observation_size = env.observation_spec["observation"].shape[-1]
+    action_dim = env.action_spec.shape[-1]
+    networks = []
+    for k, seed in enumerate(seeds):
+        seed_everything(seed)
+        networks.append(make_sac_networks(observation_size, action_dim, cfg["hidden"]))
+        generators.fork(k)
+    agents = SACAgents(networks, alpha_init=cfg["alpha_init"])
+    optim = torch.optim.Adam(agents.parameters(), lr=cfg["lr"], fused=True)
+    buffer = AgentReplayBuffer(num_agents, cfg["buffer_size"])
+    low, high = env.action_spec.space.low, env.action_spec.space.high
+    policy = SACAgentsPolicy(agents, generators, (high + low) / 2, (high - low) / 2)
 
     # --- resume, checkpoints ---------------------------------------------------------
-    components = {"loss": loss, "optim": optim, "buffer": buffer, "env_transform": env.transform}
+    components = {
+        "agents": agents,
+        "optim": optim,
+        "generators": generators,
+        "buffer": buffer,
+        "env": EnvState(env),
+    }
     if cfg["resume"]:
         run.resume(components)
-        if len(buffer):  # a buffer written with other keys keeps its own
-            stored_keys = [k for k in buffer.storage[0].keys(True, True) if k != "index"]
 
-    # --- training loop -------------------------------------------------------------------
+    # --- training loop: one step of every agent's world, then one update of each -------
     collector = make_collector(
         cfg,
         "sac",
         env,
-        SquashedGaussianPolicy(actor),  # the actor's draws on plain tensors
+        policy,
         cfg["total_frames"] - run.frames,
-        init_random_frames=max(cfg["learning_starts"] - run.frames, 0),
-        # in-process: no trajectory ids (unless a resumed buffer holds them), and no copy
-        # of each batch, which is used before the next is collected
-        **(
-            {}
-            if cfg["num_collectors"]
-            else {
-                "track_traj_ids": ("collector", "traj_ids") in stored_keys,
-                "return_same_td": True,
-            }
-        ),
+        num_agents=num_agents,
+        # in-process: no trajectory ids, and no copy of each batch (used before the next)
+        **({} if cfg["num_collectors"] else {"track_traj_ids": False, "return_same_td": True}),
     )
     run.install_signal_handlers()
     run.progress()
+    policy.warmup = run.frames < cfg["learning_starts"]  # uniform random actions until then
     tic = time.monotonic()
     losses = None
-    for batch in collector if run.frames < cfg["total_frames"] else []:
-        fps = batch.numel() / (time.monotonic() - tic)
-        run.record_batch(batch, fps)
-        batch = batch.select(*stored_keys).reshape(-1)
-        if cfg["timeout_terminal"]:
-            batch["next", "terminated"] = batch["next", "done"].clone()
-        batch["next", "reward"] = batch["next", "reward"] * reward_scale
-        transitions = stable_transitions(batch)
-        if transitions.shape[0]:
-            buffer.extend(transitions)
+    for batch in collector if not run.done else []:
+        fps = batch.numel() / num_agents / (time.monotonic() - tic)
+        reached = run.record_batch(batch, fps)
+        # per step and env of its block, one transition per agent: [K, ...] tensors
+        for t in range(batch.shape[-1]):
+            step = batch[..., t].reshape(num_agents, -1)
+            for j in range(step.shape[1]):
+                row = step[:, j]
+                finished = row["next", "done" if cfg["timeout_terminal"] else "terminated"]
+                transition = {
+                    "observation": row["observation"],
+                    "action": row["action_unit"],
+                    "reward": row["next", "reward"].reshape(-1) * reward_scale,
+                    "terminated": finished.reshape(-1).float(),
+                    "next_observation": row["next", "observation"],
+                }
+                stable = ~row["next", "unstable"].reshape(-1)
+                for value in transition.values():
+                    stable &= torch.isfinite(value).reshape(num_agents, -1).all(-1)
+                buffer.extend(transition, stable)
         if run.frames >= cfg["learning_starts"]:
-            for _ in range(batch.numel() * cfg["utd_ratio"]):
-                losses = loss(buffer.sample())
+            for _ in range(cfg["frames_per_batch"] * cfg["utd_ratio"]):
+                sample = buffer.sample(cfg["batch_size"], generators)
+                noise = generators.normal((cfg["batch_size"], action_dim))
+                losses = sac_agents_loss(agents, sample, noise, gamma=cfg["gamma"])
                 optim.zero_grad()
-                sum(v for k, v in losses.items() if k.startswith("loss_")).backward()
+                sum(losses[term] for term in LOSS_TERMS).sum().backward()
                 optim.step()
-                target_update.step()
-            if cfg["num_collectors"]:  # in-process, the collector's policy is the actor
-                collector.update_policy_weights_()
-        last = run.stop_requested or run.frames >= cfg["total_frames"]
-        if losses is not None and (run.frames % cfg["log_interval"] < batch.numel() or last):
-            run.log({k: v.item() for k, v in losses.items() if v.numel() == 1})
-        if run.checkpoint_due() or last:
+                agents.update_target(cfg["tau"])
+        last = run.stop_requested or run.done or bool(reached)
+        if losses is not None and (
+            run.frames % cfg["log_interval"] < cfg["frames_per_batch"] or last
+        ):
+            run.log({key: value.detach() for key, value in losses.items()})
+        if reached:  # these agents stop here: their last checkpoint and summary
+            run.save_checkpoint(components, agents=reached)
+            run.finish(reached, reason="criterion")
+        if run.checkpoint_due() or run.stop_requested or run.done:
             run.save_checkpoint(components)
-        if last:
+        if run.stop_requested or run.done:
             break
+        policy.warmup = run.frames < cfg["learning_starts"]
         tic = time.monotonic()
     collector.shutdown()
-    return run.finish()
+    run.finish()
+    return run.summaries
 
 
 if __name__ == "__main__":

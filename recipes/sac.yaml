@@ -2,9 +2,10 @@
 # where the paper is silent). Override any key: python recipes/sac.py task=pushing
 task: hammer               # peg_insertion | hammer | pushing
 controller: impedance      # torque | joint_pd | inverse_dynamics | impedance
-seed: 0
+seed: 0                    # one agent; seeds overrides it
+seeds: null                # e.g. 0-4 or 0,3,7: one agent per seed in this process
 total_frames: 250000       # environment (policy) steps (released budgets 250k-500k)
-output_dir: runs/sac_hammer_impedance_seed0
+output_dir: runs/sac_hammer_impedance  # seed<k>/ inside for each seed
 resume: false              # continue from the latest checkpoint in output_dir
 
 num_envs: 1                # one environment, as released
@@ -27,6 +28,7 @@ env_settings: {}           # task env settings
 
 window: 100                # episodes in the rolling score
 criterion: 0.8             # success criterion on the rolling score
+stop_at_criterion: false   # an agent stops (summary written) once it reaches the criterion
 checkpoint_interval: 25000 # environment steps between checkpoints (replay buffer included)
 num_collectors: 0          # 0: collect in this process; k: k worker processes
 torch_threads: 1           # intra-op threads; small networks run fastest on one

@@ -23,11 +23,13 @@ def recipe(name: str):
 
 
 def run(name: str, out: Path, *extra: str) -> dict:
-    return recipe(name).main([*SMALL[name], f"output_dir={out}", *extra])
+    """One seed's run (seed 0 unless given); its summary."""
+    (summary,) = recipe(name).main([*SMALL[name], f"output_dir={out}", *extra])
+    return summary
 
 
-def read_episodes(out: Path) -> list[dict]:
-    with open(out / "episodes.csv") as f:
+def read_episodes(seed_dir: Path) -> list[dict]:
+    with open(seed_dir / "episodes.csv") as f:
         return list(csv.DictReader(f))
 
 
@@ -43,11 +45,13 @@ def read_episodes(out: Path) -> list[dict]:
 def test_recipe_writes_logs_checkpoint_and_summary(tmp_path, name, controller, frames):
     """A short run writes CSV logs, a checkpoint, episodes.csv and a valid summary.json."""
     summary = run(name, tmp_path, f"controller={controller}", f"total_frames={frames}")
+    tmp_path = tmp_path / "seed0"
     on_disk = json.loads((tmp_path / "summary.json").read_text())
     assert on_disk == summary
     assert summary["task"] == "hammer" and summary["controller"] == controller
     assert summary["algorithm"] == name and summary["seed"] == 0
     assert summary["frames"] == frames and summary["complete"]
+    assert summary["stop_reason"] == "budget"
     assert summary["steps_to_criterion"] is None  # nothing learns hammering this fast
     assert summary["wall_time_s"] > 0
     episodes = read_episodes(tmp_path)
@@ -65,21 +69,36 @@ def test_ppo_resume_continues_from_the_saved_frame_count(tmp_path):
     """A run extended with resume=true starts at its checkpoint's frame count, keeps its
     episode history and restores the policy it had learnt."""
     first = run("ppo", tmp_path, "total_frames=2048")
-    saved = torch.load(tmp_path / "checkpoints" / "ckpt_000000002048.pt", weights_only=False)
+    seed_dir = tmp_path / "seed0"
+    saved = torch.load(seed_dir / "checkpoints" / "ckpt_000000002048.pt", weights_only=False)
     assert saved["frames"] == 2048
     second = run("ppo", tmp_path, "total_frames=4096", "resume=true")
     assert second["frames"] == 4096
-    episodes = read_episodes(tmp_path)
+    episodes = read_episodes(seed_dir)
     assert len(episodes) == second["episodes"] > first["episodes"]
     assert int(episodes[first["episodes"]]["end_step"]) > 2048
 
 
 def test_sac_checkpoint_holds_the_replay_buffer(tmp_path):
-    run("sac", tmp_path, "total_frames=300", "checkpoint_interval=300")
-    state = torch.load(tmp_path / "checkpoints" / "ckpt_000000000300.pt", weights_only=False)
-    assert state["frames"] == 300
-    second = run("sac", tmp_path, "total_frames=400", "resume=true")
-    assert second["frames"] == 400
+    """Each seed's checkpoint holds its own replay buffer; after resume the buffer holds,
+    element by element, what was stored before the interruption, then the new steps."""
+
+    def checkpoint(seed: int, frames: int) -> dict:
+        path = tmp_path / f"seed{seed}" / "checkpoints" / f"ckpt_{frames:012d}.pt"
+        return torch.load(path, weights_only=False)["buffer"]
+
+    common = [*SMALL["sac"], f"output_dir={tmp_path}", "seeds=0,1", "checkpoint_interval=300"]
+    recipe("sac").main([*common, "total_frames=300"])
+    before = [checkpoint(seed, 300) for seed in (0, 1)]
+    assert [int(b["size"]) for b in before] == [300, 300]
+    assert not torch.equal(before[0]["storage"]["action"], before[1]["storage"]["action"])
+    recipe("sac").main([*common, "total_frames=400", "resume=true"])
+    for seed, old in zip((0, 1), before, strict=True):
+        new = checkpoint(seed, 400)
+        assert int(new["size"]) == 400
+        for key, value in old["storage"].items():
+            assert torch.equal(new["storage"][key][:300], value[:300]), key
+        assert new["storage"]["observation"][300:400].abs().sum(-1).gt(0).all()
 
 
 def test_bad_config_is_rejected_before_any_work(tmp_path):
@@ -95,4 +114,6 @@ def test_bad_config_is_rejected_before_any_work(tmp_path):
         run("ppo", tmp_path / "empty", "resume=true")
     with pytest.raises(ValueError, match="valid controllers"):
         run("ppo", tmp_path, "controller=osc")
-    assert not (tmp_path / "summary.json").exists()
+    with pytest.raises(ValueError, match="seeds must look like"):
+        run("ppo", tmp_path, "seeds=zero")
+    assert not list(tmp_path.glob("**/summary.json"))

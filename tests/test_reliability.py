@@ -69,14 +69,15 @@ def test_training_continues_through_divergence(tmp_path, name):
         "controller_settings.scale_nm=110.0",
     )
     assert summary["complete"] and summary["unstable_episodes"] > 0
-    state = torch.load(tmp_path / "checkpoints" / f"ckpt_{frames:012d}.pt", weights_only=False)
-    assert all(torch.isfinite(v).all() for v in state["loss"].values() if v.is_floating_point())
+    state = torch.load(
+        tmp_path / "seed0" / "checkpoints" / f"ckpt_{frames:012d}.pt", weights_only=False
+    )
+    assert all(torch.isfinite(v).all() for v in state["agents"].values())
     if name == "sac":
-        storage = state["buffer"]["_storage"]
-        stored = {k: v[: storage["_len"]] for k, v in storage["_storage"].items()}
-        assert 0 < storage["_len"] < frames  # unstable transitions were left out
-        assert not stored["next.unstable"].any()
-        assert all(torch.isfinite(v).all() for v in stored.values() if v.is_floating_point())
+        size = int(state["buffer"]["size"])
+        stored = {k: v[:size] for k, v in state["buffer"]["storage"].items()}
+        assert 0 < size < frames  # unstable transitions were left out
+        assert all(torch.isfinite(v).all() for v in stored.values())
 
 
 # --- interruption ------------------------------------------------------------------------
@@ -96,7 +97,7 @@ def start_run(tmp_path, *extra: str) -> subprocess.Popen:
 
 def wait_for_checkpoints(tmp_path, proc, count: int) -> None:
     deadline = time.monotonic() + 300
-    while len(list(tmp_path.glob("checkpoints/ckpt_*.pt"))) < count:
+    while len(list(tmp_path.glob("seed0/checkpoints/ckpt_*.pt"))) < count:
         assert proc.poll() is None and time.monotonic() < deadline, "run stopped or stalled"
         time.sleep(0.1)
 
@@ -111,13 +112,13 @@ def test_sigkill_then_resume_continues_from_the_last_checkpoint(tmp_path):
         proc.wait(timeout=60)
     finally:
         proc.kill()
-    assert not (tmp_path / "summary.json").exists()
-    newest = sorted(tmp_path.glob("checkpoints/ckpt_*.pt"))[-1]
+    assert not (tmp_path / "seed0" / "summary.json").exists()
+    newest = sorted(tmp_path.glob("seed0/checkpoints/ckpt_*.pt"))[-1]
     frames = torch.load(newest, weights_only=False)["frames"]
-    episodes_at_checkpoint = len(read_episodes(tmp_path))
+    episodes_at_checkpoint = len(read_episodes(tmp_path / "seed0"))
     resumed = run("ppo", tmp_path, f"total_frames={frames + 1024}", "resume=true")
     assert resumed["frames"] == frames + 1024
-    episodes = read_episodes(tmp_path)
+    episodes = read_episodes(tmp_path / "seed0")
     assert all(int(e["end_step"]) <= frames for e in episodes[:episodes_at_checkpoint])
     assert int(episodes[episodes_at_checkpoint]["end_step"]) > frames
 
@@ -133,10 +134,10 @@ def test_signal_checkpoints_exits_cleanly_and_resumes(tmp_path, signum):
         assert proc.wait(timeout=120) == 0
     finally:
         proc.kill()
-    newest = sorted(tmp_path.glob("checkpoints/ckpt_*.pt"))[-1]
+    newest = sorted(tmp_path.glob("seed0/checkpoints/ckpt_*.pt"))[-1]
     frames = torch.load(newest, weights_only=False)["frames"]
     assert 0 < frames < 1_000_000 and frames % 1024 == 0
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    summary = json.loads((tmp_path / "seed0" / "summary.json").read_text())
     assert summary["frames"] == frames and not summary["complete"]
     resumed = run("ppo", tmp_path, f"total_frames={frames + 1024}", "resume=true")
     assert resumed["frames"] == frames + 1024
@@ -146,14 +147,14 @@ def test_corrupt_checkpoint_falls_back_to_the_previous_one(tmp_path):
     """A truncated newest checkpoint is detected (with a warning) and the previous one
     is used: the resumed run continues from the older frame count."""
     run("ppo", tmp_path, "total_frames=2048", "checkpoint_interval=1024")
-    newest, older = sorted(tmp_path.glob("checkpoints/ckpt_*.pt"))[::-1]
+    newest, older = sorted(tmp_path.glob("seed0/checkpoints/ckpt_*.pt"))[::-1]
     newest.write_bytes(newest.read_bytes()[:1000])
     with pytest.warns(UserWarning, match="unreadable"):
         resumed = run("ppo", tmp_path, "total_frames=3072", "resume=true")
     assert resumed["frames"] == 3072
     # episodes restart at the resumed frame count: the first new one ends 4 envs x 30
     # steps after 1024 (first-run episodes end at multiples of 120)
-    ends = [int(e["end_step"]) for e in read_episodes(tmp_path)]
+    ends = [int(e["end_step"]) for e in read_episodes(tmp_path / "seed0")]
     assert 1024 + 120 in ends and ends == sorted(ends)
     assert not [e for e in ends if 1024 < e < 1144]
 
@@ -167,10 +168,9 @@ def test_same_seed_same_rollouts_and_parameters(tmp_path, name, frames):
     results = []
     for out, seed in [("a", 0), ("b", 0), ("c", 1)]:
         run(name, tmp_path / out, f"total_frames={frames}", f"seed={seed}")
-        state = torch.load(
-            tmp_path / out / "checkpoints" / f"ckpt_{frames:012d}.pt", weights_only=False
-        )
-        results.append((read_episodes(tmp_path / out), state["loss"]))
+        seed_dir = tmp_path / out / f"seed{seed}"
+        state = torch.load(seed_dir / "checkpoints" / f"ckpt_{frames:012d}.pt", weights_only=False)
+        results.append((read_episodes(seed_dir), state["agents"]))
     (ep_a, params_a), (ep_b, params_b), (_, params_c) = results
     assert ep_a == ep_b
     for key, value in params_a.items():

@@ -1,7 +1,6 @@
 """The sweep: planning, idempotency, the local launcher and the submitit (Slurm) launcher
 with real tiny recipe runs."""
 
-import dataclasses
 import json
 import os
 import signal
@@ -13,6 +12,7 @@ import submitit
 
 from torchrl_actionspaces import sweep
 from torchrl_actionspaces.analysis import find_runs, make_table
+from torchrl_actionspaces.config import parse_seeds
 
 TINY = ["num_envs=2", "frames_per_batch=256", "logger.backend=none"]
 
@@ -30,92 +30,106 @@ def children(pid: int) -> list[int]:
 
 
 def test_plan_layout_budgets_and_bad_overrides(tmp_path):
-    """Run directories are ROOT/<algorithm>/<task>/<controller>/seed<k>; budgets come from
-    --total-frames (one number or per algorithm) or else the recipe's config; overrides
-    reach every run ("sac:" ones only SAC's); unknown or reserved keys fail before any run."""
+    """One process per cell trains its seeds; seed k of a cell lives in
+    ROOT/<algorithm>/<task>/<controller>/seed<k>; budgets come from --total-frames (one
+    number or per algorithm) or else the recipe's config; overrides reach every run
+    ("sac:" ones only SAC's); unknown or reserved keys fail before any run."""
     specs = sweep.plan(
         tmp_path,
         ["hammer", "pushing"],
         ["impedance", "torque"],
         ["ppo", "sac"],
-        sweep.parse_seeds("0-2"),
+        parse_seeds("0-2"),
         sweep.parse_frames("ppo=300000", ["ppo", "sac"]),
         ["logger.backend=none", "sac:utd_ratio=2"],
     )
-    assert len(specs) == 2 * 2 * 2 * 3
+    assert len(specs) == 2 * 2 * 2 and all(spec.seeds == (0, 1, 2) for spec in specs)
     ppo, sac = specs[0], specs[-1]
-    assert ppo.run_dir == tmp_path.resolve() / "ppo" / "hammer" / "impedance" / "seed0"
+    cell = tmp_path.resolve() / "ppo" / "hammer" / "impedance"
+    assert ppo.cell_dir == cell and ppo.run_dir(1) == cell / "seed1"
     assert (ppo.total_frames, sac.total_frames) == (300_000, 250_000)  # sac: sac.yaml's
-    assert sac.name == "sac/pushing/torque/seed2"
+    assert sac.name == "sac/pushing/torque/seeds 0,1,2"
     command = sac.command(resume=True)
     assert command[-1] == "resume=true" and "utd_ratio=2" in command
+    assert "seeds=0,1,2" in command and f"output_dir={sac.cell_dir}" in command
     assert "progress=false" in command and "utd_ratio=2" not in ppo.command(resume=False)
     assert sweep.parse_frames("1e6", ["ppo", "sac"]) == {"ppo": 1_000_000, "sac": 1_000_000}
     with pytest.raises(ValueError, match="unknown config key 'lr2'"):
         specs_for(tmp_path, [0], 512, "lr2=1")
-    with pytest.raises(ValueError, match="set by the sweep"):
-        specs_for(tmp_path, [0], 512, "seed=3")
+    for key in ("seed", "seeds"):
+        with pytest.raises(ValueError, match="set by the sweep"):
+            specs_for(tmp_path, [0], 512, f"{key}=3")
     with pytest.raises(ValueError, match="valid: peg_insertion, hammer, pushing"):
         sweep.parse_list("hammer,screwing", ("peg_insertion", "hammer", "pushing"), "task")
 
 
-def test_idempotent_states(tmp_path, capsys):
-    """A run whose summary says complete (for at least the requested budget) is skipped,
-    one with a checkpoint resumes, any other starts fresh; --dry-run launches nothing."""
-    complete, short, checkpointed, fresh = specs_for(tmp_path, [0, 1, 2, 3], 512)
-    for spec in (complete, short):
-        spec.run_dir.mkdir(parents=True)
-        summary = {"complete": True, "total_frames": 512 if spec is complete else 256}
-        (spec.run_dir / "summary.json").write_text(json.dumps(summary))
-    for spec in (short, checkpointed):
-        (spec.run_dir / "checkpoints").mkdir(parents=True)
-        (spec.run_dir / "checkpoints" / "ckpt_000000000256.pt").write_bytes(b"")
-    assert [s.state() for s in (complete, short, checkpointed, fresh)] == [
-        "complete",
-        "resume",  # complete for a smaller budget: extended from its checkpoint
-        "resume",
-        "fresh",
+def write_seed(cell: Path, seed: int, summary: dict | None, checkpoint: int | None) -> None:
+    run_dir = cell / f"seed{seed}"
+    (run_dir / "checkpoints").mkdir(parents=True)
+    if summary is not None:
+        (run_dir / "summary.json").write_text(json.dumps(summary))
+    if checkpoint is not None:
+        (run_dir / "checkpoints" / f"ckpt_{checkpoint:012d}.pt").write_bytes(b"")
+
+
+def test_idempotent_per_seed(tmp_path, capsys):
+    """Per seed: complete (for at least the requested budget, or stopped at the
+    criterion) is skipped; seeds with checkpoints of the same frame count resume together
+    in one process; the others start fresh together; --dry-run launches nothing."""
+    cell = tmp_path.resolve() / "ppo" / "hammer" / "torque"
+    write_seed(cell, 0, {"complete": True, "total_frames": 512}, None)
+    write_seed(cell, 1, {"complete": True, "total_frames": 256, "stop_reason": "budget"}, 256)
+    write_seed(cell, 2, None, 256)
+    write_seed(cell, 3, {"complete": True, "total_frames": 4096, "stop_reason": "criterion"}, 1)
+    specs = specs_for(tmp_path, [0, 1, 2, 3, 4, 5], 512)
+    assert [(spec.seeds, spec.state()) for spec in specs] == [
+        ((0, 3), "complete"),
+        ((1, 2), "resume"),  # seed 1: complete for a smaller budget, so extended
+        ((4, 5), "fresh"),
     ]
-    assert sweep.pending([complete, short, checkpointed, fresh]) == [short, checkpointed, fresh]
+    assert sweep.pending(specs) == specs[1:]
     root = str(tmp_path)
     argv = ["--root", root, "--tasks", "hammer", "--controllers", "torque", "--algorithms", "ppo"]
-    assert sweep.main([*argv, "--seeds", "0-4", "--frames", "512", "--dry-run", *TINY]) == 0
+    assert sweep.main([*argv, "--seeds", "0-5", "--frames", "512", "--dry-run", *TINY]) == 0
     out = capsys.readouterr().out
-    assert "skip    ppo/hammer/torque/seed0: complete" in out
-    assert "resume  ppo/hammer/torque/seed2 (512 steps)" in out
-    assert "fresh   ppo/hammer/torque/seed4 (512 steps)" in out
-    assert "4 to launch, 1 complete" in out
-    assert not (tmp_path / "ppo" / "hammer" / "torque" / "seed4").exists()
+    assert "skip    ppo/hammer/torque/seeds 0,3: complete" in out
+    assert "resume  ppo/hammer/torque/seeds 1,2 (512 steps each)" in out
+    assert "fresh   ppo/hammer/torque/seeds 4,5 (512 steps each)" in out
+    assert "2 processes to launch (4 seeds), 2 seeds complete" in out
+    assert not (cell / "seed4").exists()
 
 
 def test_local_sweep_runs_then_relaunches_only_what_is_missing(tmp_path, capsys):
-    """Real runs through the local launcher (two at once, logs in each run dir); a second
-    invocation launches nothing; after deleting one run and one summary, a third launches
-    exactly those two: the one with checkpoints resumes, the other starts fresh."""
+    """Real runs through the local launcher: one process trains both seeds of the cell
+    (its log in the cell's directory); a second invocation launches nothing; after
+    deleting one seed's summary and all of another's files, a third launches exactly
+    two processes: the seed with checkpoints resumes, the other starts fresh."""
     argv = ["--root", str(tmp_path), "--tasks", "hammer", "--controllers", "torque"]
     argv += ["--algorithms", "ppo", "--seeds", "0,1", "--frames", "512", "--jobs", "2", *TINY]
     assert sweep.main(argv) == 0
     out = capsys.readouterr().out
-    assert out.count("started  ") == 2 and out.count("finished ") == 2
-    assert "complete: criterion not reached" in out
-    seed0, seed1 = (tmp_path / "ppo" / "hammer" / "torque" / f"seed{k}" for k in (0, 1))
+    assert out.count("started  ") == 1 and out.count("finished ") == 1
+    assert "complete: criterion seed 0 not reached, seed 1 not reached" in out
+    cell = tmp_path / "ppo" / "hammer" / "torque"
+    seed0, seed1 = (cell / f"seed{k}" for k in (0, 1))
     for run_dir in (seed0, seed1):
         summary = json.loads((run_dir / "summary.json").read_text())
         assert summary["complete"] and summary["frames"] == 512
-        assert "resume=false" in (run_dir / "run.log").read_text()
+        assert summary["agents_in_process"] == 2
+    assert "seeds=0,1" in (cell / "run_seeds0_1.log").read_text()
 
     assert sweep.main(argv) == 0
     out = capsys.readouterr().out
-    assert "0 to launch, 2 complete" in out and "started" not in out
+    assert "0 processes to launch (0 seeds), 2 seeds complete" in out and "started" not in out
 
     (seed0 / "summary.json").unlink()
     for path in sorted(seed1.rglob("*"), reverse=True):
         path.unlink() if path.is_file() else path.rmdir()
     assert sweep.main(argv) == 0
     out = capsys.readouterr().out
-    assert "started  ppo/hammer/torque/seed0 (resume)" in out
-    assert "started  ppo/hammer/torque/seed1\n" in out
-    assert (seed0 / "run.log").read_text().count("resume=true") == 1
+    assert "started  ppo/hammer/torque/seeds 0 (resume)" in out
+    assert "started  ppo/hammer/torque/seeds 1\n" in out
+    assert (cell / "run_seeds0.log").read_text().count("resume=true") == 1
     assert json.loads((seed0 / "summary.json").read_text())["complete"]
     assert json.loads((seed1 / "summary.json").read_text())["complete"]
 
@@ -126,13 +140,13 @@ def test_submitit_array_requeues_a_preempted_run_from_its_checkpoint(tmp_path):
     the job stops the recipe, which checkpoints and exits, and is requeued; the requeued
     attempt continues with resume=true and ends at total_frames. The analysis finds both."""
     total = 2048
-    specs = specs_for(tmp_path / "runs", [0, 1], total, "checkpoint_interval=256")
-    specs[1] = dataclasses.replace(specs[1], total_frames=512)
+    specs = specs_for(tmp_path / "runs", [0], total, "checkpoint_interval=256")
+    specs += specs_for(tmp_path / "runs", [1], 512)
     executor = submitit.LocalExecutor(tmp_path / "submitit")
     executor.update_parameters(timeout_min=60)  # no timeout: a preemption
     jobs = sweep.launch_submitit(specs, executor)
     try:
-        checkpoints = specs[0].run_dir / "checkpoints"
+        checkpoints = specs[0].run_dir(0) / "checkpoints"
         deadline = time.monotonic() + 120
         while not list(checkpoints.glob("ckpt_*.pt")):
             assert time.monotonic() < deadline and not jobs[0].done(), jobs[0].stderr()
@@ -144,9 +158,10 @@ def test_submitit_array_requeues_a_preempted_run_from_its_checkpoint(tmp_path):
         for job in jobs:
             if not job.done():
                 job._process.kill()
-    assert summaries[0]["complete"] and summaries[0]["frames"] == total
-    assert summaries[1]["complete"] and summaries[1]["frames"] == 512
-    log = (specs[0].run_dir / "run.log").read_text()
+    (first,), (second,) = summaries
+    assert first["complete"] and first["frames"] == total
+    assert second["complete"] and second["frames"] == 512
+    log = specs[0].log_path.read_text()
     headers = [line for line in log.splitlines() if line.startswith("# ")]
     assert len(headers) == 2 and headers[0].endswith("resume=false")
     assert headers[1].endswith("resume=true")

@@ -30,10 +30,11 @@ import yaml
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from torchrl_actionspaces.config import parse_seeds  # noqa: E402
 from torchrl_actionspaces.defaults import ALGORITHMS  # noqa: E402
 from torchrl_actionspaces.envs import TASKS  # noqa: E402
 from torchrl_actionspaces.measure import steps_to_criterion  # noqa: E402
-from torchrl_actionspaces.sweep import CONTROLLER_ORDER, parse_list, parse_seeds  # noqa: E402
+from torchrl_actionspaces.sweep import CONTROLLER_ORDER, parse_list  # noqa: E402
 from torchrl_actionspaces.transforms import CONTROLLERS  # noqa: E402
 
 CONTROLLER_LABELS = {

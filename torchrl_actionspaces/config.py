@@ -18,6 +18,31 @@ Config = dict[str, Any]
 FREE_SECTIONS = ("controller_settings", "env_settings")
 
 
+def parse_seeds(text: str | int | list) -> list[int]:
+    """Seeds as "0,1,2", a range "0-4", a mix ("0-2,7"), one integer or a list of them."""
+    if isinstance(text, bool):
+        raise ValueError(f"seeds must be non-negative integers, got {text!r}")
+    if isinstance(text, int):
+        text = str(text)
+    if isinstance(text, list):
+        text = ",".join(str(item) for item in text)
+    seeds: list[int] = []
+    try:
+        for item in str(text).split(","):
+            low, _, high = item.strip().partition("-")
+            seeds += range(int(low), int(high or low) + 1)
+    except ValueError:
+        raise ValueError(f'seeds must look like "0-4" or "0,3,7", got {text!r}') from None
+    if not seeds or min(seeds) < 0:
+        raise ValueError(f"seeds must be non-negative integers, got {text!r}")
+    return sorted(set(seeds))
+
+
+def config_seeds(cfg: Config) -> list[int]:
+    """The seeds a recipe trains, one agent each: `seeds` if set, else [`seed`]."""
+    return parse_seeds(cfg["seed"] if cfg.get("seeds") is None else cfg["seeds"])
+
+
 def load_config(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Config:
     """Defaults from the YAML file at `path`, then each `key=value` override in order."""
     with open(path) as f:

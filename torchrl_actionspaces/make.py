@@ -68,10 +68,18 @@ def make_env(
     return TransformedEnv(base, transform)
 
 
-def make_training_env(cfg: dict, algorithm: str, num_envs: int | None = None) -> TransformedEnv:
+def make_training_env(cfg: dict, algorithm: str, seeds: list[int] | None = None) -> TransformedEnv:
     """The env a recipe trains on: `make_env` with the algorithm's controller defaults
     (SPEC section 5) under `cfg["controller_settings"]`, plus the episode return
-    (`RewardSum`) and, if `cfg["obs_norm"]`, running observation normalisation."""
+    (`RewardSum`) and, if `cfg["obs_norm"]`, running observation normalisation. With
+    several `seeds` (default: [cfg["seed"]]) it is one env of len(seeds) blocks of
+    `cfg["num_envs"]` worlds, block k (agent k's) seeded seeds[k]."""
+    seeds = [cfg["seed"]] if seeds is None else list(seeds)
+    if cfg["obs_norm"] and len(seeds) > 1:
+        raise ValueError(
+            "obs_norm=true normalises over every world of the env, so it would mix the "
+            "agents' statistics: train one seed per process with obs_norm"
+        )
     settings = {
         **controller_defaults(cfg["controller"], algorithm),
         **cfg["controller_settings"],
@@ -80,8 +88,8 @@ def make_training_env(cfg: dict, algorithm: str, num_envs: int | None = None) ->
     env = make_env(
         cfg["task"],
         cfg["controller"],
-        num_envs=cfg["num_envs"] if num_envs is None else num_envs,
-        seed=cfg["seed"],
+        num_envs=cfg["num_envs"] * len(seeds),
+        seed=seeds,
         **settings,
     )
     env.append_transform(RewardSum())
@@ -91,16 +99,29 @@ def make_training_env(cfg: dict, algorithm: str, num_envs: int | None = None) ->
 
 
 def make_collector(
-    cfg: dict, algorithm: str, env: TransformedEnv, policy, total_frames: int, **kwargs
+    cfg: dict,
+    algorithm: str,
+    env: TransformedEnv,
+    policy,
+    total_frames: int,
+    num_agents: int = 1,
+    **kwargs,
 ) -> Collector:
-    """A TorchRL Collector for `total_frames` more steps: on `env` in this process, or with
+    """A TorchRL Collector for `total_frames` more steps per agent (`cfg["frames_per_batch"]`
+    per agent in each batch): on `env` in this process, or, for one agent, with
     `cfg["num_collectors"]` worker processes, each building its own env with its own seed."""
     workers = cfg["num_collectors"]
+    if workers and num_agents > 1:
+        raise ValueError(
+            "num_collectors > 0 (worker processes) trains one seed per process; "
+            "use num_collectors=0 with several seeds"
+        )
+    frames_per_batch = cfg["frames_per_batch"] * num_agents
     collector = Collector(
         partial(make_training_env, cfg, algorithm) if workers else env,
         policy,
-        frames_per_batch=cfg["frames_per_batch"],
-        total_frames=max(total_frames, cfg["frames_per_batch"]),
+        frames_per_batch=frames_per_batch,
+        total_frames=max(total_frames * num_agents, frames_per_batch),
         num_collectors=workers or None,
         auto_register_policy_transforms=False,
         **kwargs,

@@ -1,8 +1,11 @@
-"""What every recipe run shares: its directory, logger, checkpoints, summary, stop signal.
+"""What every recipe run shares: its directories, loggers, checkpoints, summaries, stop signal.
 
-A run directory holds `config.yaml`, the logger's files, `checkpoints/` (the last two,
-written atomically), `episodes.csv` (end step, score, return of every finished
-episode: the learning curve) and, when the run ends, `summary.json`.
+A recipe process trains K agents, one per seed. Each seed has its own directory
+`output_dir/seed<k>` holding `config.yaml`, the logger's files, `checkpoints/` (that
+agent's slice of every component, the last two, written atomically), `episodes.csv`
+(end step, score, return of every finished episode: the learning curve) and, when its
+run ends, `summary.json`. Resuming stacks the seeds' checkpoints of the newest frame
+count they all have.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import yaml
 from tensordict import TensorDictBase
 from tqdm import tqdm
 
+from torchrl_actionspaces.algorithms.ensemble import PerAgent, agent_slice, stack_agents
 from torchrl_actionspaces.measure import EpisodeTracker
 
 LOGGER_BACKENDS = ("csv", "wandb", "none")
@@ -77,16 +81,37 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-class Run:
-    """One training run's directory and bookkeeping.
+class EnvState:
+    """The checkpointable state of a training env: each agent block's generator (start
+    states, task randomisation) and the transforms' state (observation normalisation,
+    which runs only with one agent), as a component for AgentRuns."""
+
+    def __init__(self, env) -> None:
+        self.env = env
+
+    def state_dict(self) -> dict:
+        blocks = self.env.base_env.rng_state()
+        return {
+            "rng": PerAgent(blocks),
+            "transform": PerAgent([self.env.transform.state_dict()] * len(blocks)),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.env.base_env.set_rng_state(list(state["rng"]))
+        self.env.transform.load_state_dict(state["transform"][0])
+
+
+class AgentRuns:
+    """The bookkeeping of one recipe process training one agent per seed.
 
     Args:
-        cfg: the full recipe config (task, controller, seed, total_frames, output_dir,
-            resume, checkpoint_interval, progress, logger.backend, logger.project).
+        cfg: the full recipe config (task, controller, total_frames, output_dir, resume,
+            checkpoint_interval, stop_at_criterion, progress, window, criterion, logger).
         algorithm: "ppo" or "sac".
+        seeds: one seed per agent, in the agents' order.
     """
 
-    def __init__(self, cfg: dict[str, Any], algorithm: str) -> None:
+    def __init__(self, cfg: dict[str, Any], algorithm: str, seeds: list[int]) -> None:
         if cfg["logger"]["backend"] not in LOGGER_BACKENDS:
             raise ValueError(
                 f"unknown logger.backend {cfg['logger']['backend']!r}; "
@@ -95,28 +120,48 @@ class Run:
         for key in ("total_frames", "checkpoint_interval"):
             if cfg[key] <= 0:
                 raise ValueError(f"{key} must be positive, got {cfg[key]}")
-        self.cfg = cfg
-        self.algorithm = algorithm
+        self.cfg, self.algorithm, self.seeds = cfg, algorithm, list(seeds)
+        self.num_agents = len(self.seeds)
         self.dir = Path(cfg["output_dir"])
-        self.checkpoint_dir = self.dir / "checkpoints"
-        if cfg["resume"] and not self.checkpoints():
+        self.seed_dirs = [self.dir / f"seed{seed}" for seed in self.seeds]
+        if cfg["resume"] and not self._common_frames():
             raise FileNotFoundError(
-                f"resume=true but {self.checkpoint_dir} holds no checkpoint to resume from"
+                f"resume=true but {', '.join(str(d / 'checkpoints') for d in self.seed_dirs)} "
+                "hold no checkpoint of a frame count common to all seeds"
             )
-        self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
-        with open(self.dir / "config.yaml", "w") as f:
-            yaml.safe_dump({"algorithm": algorithm, **cfg}, f, sort_keys=False)
-        self.exp_name = f"{algorithm}_{cfg['task']}_{cfg['controller']}_seed{cfg['seed']}"
-        self.logger = make_logger(
-            cfg["logger"]["backend"], self.dir, self.exp_name, cfg["logger"]["project"]
-        )
-        self.tracker = EpisodeTracker(cfg["window"], cfg["criterion"])
-        self.frames = 0
+        self.exp_names = [
+            f"{algorithm}_{cfg['task']}_{cfg['controller']}_seed{seed}" for seed in self.seeds
+        ]
+        self.loggers = []
+        for seed, seed_dir, name in zip(self.seeds, self.seed_dirs, self.exp_names, strict=True):
+            (seed_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+            with open(seed_dir / "config.yaml", "w") as f:
+                yaml.safe_dump(
+                    {"algorithm": algorithm, **cfg, "seed": seed, "seeds": self.seeds},
+                    f,
+                    sort_keys=False,
+                )
+            self.loggers.append(
+                make_logger(cfg["logger"]["backend"], seed_dir, name, cfg["logger"]["project"])
+            )
+        self.trackers = [EpisodeTracker(cfg["window"], cfg["criterion"]) for _ in self.seeds]
+        self.frames = 0  # environment steps per agent
+        self.finished = [False] * self.num_agents  # summary written, no more bookkeeping
+        self.summaries: list[dict | None] = [None] * self.num_agents
         self.wall_time_s = 0.0
         self._start = time.monotonic()
         self._last_checkpoint = 0
         self.stop_requested = False
         self._progress: tqdm | None = None
+
+    @property
+    def active(self) -> list[int]:
+        """Indices of the agents still training."""
+        return [k for k in range(self.num_agents) if not self.finished[k]]
+
+    @property
+    def done(self) -> bool:
+        return not self.active or self.frames >= self.cfg["total_frames"]
 
     # --- interruption ------------------------------------------------------------------
     def install_signal_handlers(self) -> None:
@@ -132,61 +177,75 @@ class Run:
         signal.signal(signal.SIGTERM, handler)
 
     # --- checkpoints -------------------------------------------------------------------
-    def checkpoints(self) -> list[Path]:
-        """Checkpoint files, oldest first."""
-        return sorted(self.checkpoint_dir.glob("ckpt_*.pt"))
+    def checkpoints(self, k: int) -> list[Path]:
+        """Agent k's checkpoint files, oldest first."""
+        return sorted((self.seed_dirs[k] / "checkpoints").glob("ckpt_*.pt"))
 
-    def save_checkpoint(self, components: dict[str, Any]) -> Path:
-        """Write the state_dict of each component (loss module, optimiser, replay buffer,
-        env transforms) plus counters and RNG states atomically; keep the last two."""
+    def _common_frames(self) -> list[int]:
+        """Frame counts for which every seed has a checkpoint, newest first."""
+        common = None
+        for k in range(self.num_agents):
+            frames = {int(p.stem.removeprefix("ckpt_")) for p in self.checkpoints(k)}
+            common = frames if common is None else common & frames
+        return sorted(common or (), reverse=True)
+
+    def save_checkpoint(self, components: dict[str, Any], agents: list[int] | None = None) -> None:
+        """Write each agent's slice of every component's state_dict (agents, optimiser,
+        generators, replay buffer, env generators), with its counters and the global RNG
+        states, atomically into its seed directory; keep the last two per seed."""
         self.wall_time_s += time.monotonic() - self._start
         self._start = time.monotonic()
-        payload = {
-            **{name: component.state_dict() for name, component in components.items()},
-            "frames": self.frames,
-            "wall_time_s": self.wall_time_s,
-            "tracker": self.tracker.state_dict(),
-            "rng": rng_state(),
-        }
-        path = self.checkpoint_dir / f"ckpt_{self.frames:012d}.pt"
-        tmp = path.with_suffix(".pt.tmp")
-        with open(tmp, "wb") as f:
-            torch.save(payload, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-        for old in self.checkpoints()[:-KEEP_CHECKPOINTS]:
-            old.unlink()
-        self._last_checkpoint = self.frames
-        self.write_episodes()
-        return path
+        states = {name: component.state_dict() for name, component in components.items()}
+        for k in self.active if agents is None else agents:
+            payload = {
+                **{name: agent_slice(state, k) for name, state in states.items()},
+                "frames": self.frames,
+                "wall_time_s": self.wall_time_s,
+                "tracker": self.trackers[k].state_dict(),
+                "rng": rng_state(),
+            }
+            path = self.seed_dirs[k] / "checkpoints" / f"ckpt_{self.frames:012d}.pt"
+            tmp = path.with_suffix(".pt.tmp")
+            with open(tmp, "wb") as f:
+                torch.save(payload, f)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+            for old in self.checkpoints(k)[:-KEEP_CHECKPOINTS]:
+                old.unlink()
+            self.write_episodes(k)
+        if agents is None:
+            self._last_checkpoint = self.frames
 
     def resume(self, components: dict[str, Any]) -> None:
-        """Load the newest readable checkpoint into `components` and the run's counters."""
-        state = self.load_checkpoint()
-        if state is None:
-            raise FileNotFoundError(f"no readable checkpoint in {self.checkpoint_dir}")
+        """Load the newest frame count every seed has a readable checkpoint of (a corrupt
+        one is skipped with a warning) into `components` and the runs' counters."""
+        for frames in self._common_frames():
+            payloads = []
+            for k in range(self.num_agents):
+                path = self.seed_dirs[k] / "checkpoints" / f"ckpt_{frames:012d}.pt"
+                try:
+                    payloads.append(torch.load(path, weights_only=False))
+                except Exception as error:  # a truncated or corrupt file: try an older one
+                    warnings.warn(
+                        f"checkpoint {path} is unreadable ({error}); trying an older one",
+                        stacklevel=2,
+                    )
+                    break
+            else:
+                break
+        else:
+            raise FileNotFoundError(
+                f"no frame count with a readable checkpoint for every seed in {self.dir}"
+            )
         for name, component in components.items():
-            component.load_state_dict(state[name])
-
-    def load_checkpoint(self) -> dict[str, Any] | None:
-        """The newest readable checkpoint (a corrupt one is skipped with a warning)."""
-        for path in reversed(self.checkpoints()):
-            try:
-                state = torch.load(path, weights_only=False)
-            except Exception as error:  # a truncated or corrupt file: try the previous one
-                warnings.warn(
-                    f"checkpoint {path} is unreadable ({error}); trying an older one",
-                    stacklevel=2,
-                )
-                continue
-            self.frames = state["frames"]
-            self.wall_time_s = state["wall_time_s"]
-            self.tracker.load_state_dict(state["tracker"])
-            set_rng_state(state["rng"])
-            self._last_checkpoint = self.frames
-            return state
-        return None
+            template = component.state_dict()
+            component.load_state_dict(stack_agents([p[name] for p in payloads], template))
+        self.frames = self._last_checkpoint = payloads[0]["frames"]
+        self.wall_time_s = payloads[0]["wall_time_s"]
+        for tracker, payload in zip(self.trackers, payloads, strict=True):
+            tracker.load_state_dict(payload["tracker"])
+        set_rng_state(payloads[0]["rng"])
 
     def checkpoint_due(self) -> bool:
         return self.frames - self._last_checkpoint >= self.cfg["checkpoint_interval"]
@@ -198,81 +257,105 @@ class Run:
                 total=self.cfg["total_frames"],
                 initial=self.frames,
                 unit="step",
-                desc=self.exp_name,
+                desc=f"{self.algorithm} {self.cfg['task']} {self.cfg['controller']}",
                 disable=not self.cfg["progress"],
                 dynamic_ncols=True,
             )
         return self._progress
 
-    def record_batch(self, batch, fps: float) -> None:
-        """Track finished episodes of `batch`, advance the frame count, log, update the bar."""
-        finished = self.tracker.update(batch, self.frames)
-        self.frames += batch.numel()
-        rolling = self.tracker.rolling
-        if finished:  # log once per batch that ends episodes, not every (SAC: 1-step) batch
-            scalars = {
-                "fps": fps,
-                "unstable_episodes": self.tracker.unstable,
-                "episode_score": float(np.mean([s for _, s, _ in finished])),
-                "episode_reward": float(np.mean([r for _, _, r in finished])),
-            }
-            if rolling is not None:
-                scalars["rolling_score"] = rolling
-            self.log(scalars)
+    def record_batch(self, batch: TensorDictBase, fps: float) -> list[int]:
+        """Track the finished episodes of each active agent's rows of `batch` (agent-major,
+        [K n, T]), advance the frame count, log, update the bar. Returns the agents that
+        reached the criterion in this batch when `stop_at_criterion` is set."""
+        per_agent = batch.reshape(self.num_agents, -1, *batch.shape[1:])
+        reached = []
+        if batch["next", "done"].any():
+            for k in self.active:
+                tracker = self.trackers[k]
+                finished = tracker.update(per_agent[k], self.frames)
+                if finished:  # log once per batch that ends episodes
+                    scalars = {
+                        "fps": fps,
+                        "unstable_episodes": tracker.unstable,
+                        "episode_score": float(np.mean([s for _, s, _ in finished])),
+                        "episode_reward": float(np.mean([r for _, _, r in finished])),
+                    }
+                    if tracker.rolling is not None:
+                        scalars["rolling_score"] = tracker.rolling
+                    self.log(scalars, k, step=self.frames + per_agent[k].numel())
+                if self.cfg["stop_at_criterion"] and tracker.steps_to_criterion is not None:
+                    reached.append(k)
+        self.frames += per_agent[0].numel()
         bar = self.progress()
         bar.n = self.frames
-        bar.set_postfix(
-            fps=f"{fps:.0f}",
-            score="-" if rolling is None else f"{rolling:.3f}",
-            episodes=len(self.tracker.scores),
+        scores = " ".join(
+            f"{seed}:{'-' if t.rolling is None else f'{t.rolling:.2f}'}{'*' if f else ''}"
+            for seed, t, f in zip(self.seeds, self.trackers, self.finished, strict=True)
         )
+        bar.set_postfix_str(f"fps={fps * self.num_agents:.0f} score {scores}")
+        return reached
 
-    def log(self, scalars: dict[str, float]) -> None:
-        if self.logger is None:
-            return
-        for name, value in scalars.items():
-            self.logger.log_scalar(name, float(value), step=self.frames)
+    def log(self, scalars: dict[str, float], k: int | None = None, step: int | None = None):
+        """Log `scalars` for agent k (per-agent values [K] when k is None: each agent its own)."""
+        for j in self.active if k is None else [k]:
+            logger = self.loggers[j]
+            if logger is None:
+                continue
+            for name, value in scalars.items():
+                value = value[j] if k is None and np.ndim(value) else value
+                logger.log_scalar(name, float(value), step=self.frames if step is None else step)
 
-    def write_episodes(self) -> None:
-        tmp = self.dir / "episodes.csv.tmp"
+    def write_episodes(self, k: int) -> None:
+        tracker, seed_dir = self.trackers[k], self.seed_dirs[k]
+        tmp = seed_dir / "episodes.csv.tmp"
         with open(tmp, "w", newline="") as f:
             writer = csv.writer(f)
             writer.writerow(["end_step", "score", "return"])
-            writer.writerows(
-                zip(self.tracker.end_steps, self.tracker.scores, self.tracker.returns, strict=True)
-            )
-        os.replace(tmp, self.dir / "episodes.csv")
+            writer.writerows(zip(tracker.end_steps, tracker.scores, tracker.returns, strict=True))
+        os.replace(tmp, seed_dir / "episodes.csv")
 
-    def finish(self) -> dict[str, Any]:
-        """Write episodes.csv and summary.json; return the summary."""
-        if self._progress is not None:
-            self._progress.close()
+    def finish(self, agents: list[int] | None = None, reason: str | None = None) -> list[dict]:
+        """Write episodes.csv and summary.json of `agents` (default: every active one) and
+        stop their bookkeeping; return the summaries. `reason` is why they stop:
+        "criterion", "budget" or "interrupted" (default: budget if spent, else interrupted)."""
+        agents = self.active if agents is None else agents
         self.wall_time_s += time.monotonic() - self._start
         self._start = time.monotonic()
-        self.write_episodes()
-        summary = {
-            "task": self.cfg["task"],
-            "controller": self.cfg["controller"],
-            "algorithm": self.algorithm,
-            "seed": self.cfg["seed"],
-            "frames": self.frames,
-            "total_frames": self.cfg["total_frames"],
-            "complete": self.frames >= self.cfg["total_frames"],
-            "steps_to_criterion": self.tracker.steps_to_criterion,
-            "final_rolling_metric": self.tracker.rolling,
-            "window": self.tracker.window,
-            "criterion": self.tracker.criterion,
-            "episodes": len(self.tracker.scores),
-            "unstable_episodes": self.tracker.unstable,
-            "wall_time_s": round(self.wall_time_s, 2),
-        }
-        tmp = self.dir / "summary.json.tmp"
-        with open(tmp, "w") as f:
-            json.dump(summary, f, indent=2)
-        os.replace(tmp, self.dir / "summary.json")
-        print(f"logs, checkpoints and summary.json in {self.dir}")
-        print(
-            f"steps to criterion: {summary['steps_to_criterion']}, "
-            f"final rolling score: {summary['final_rolling_metric']}"
-        )
-        return summary
+        summaries = []
+        for k in agents:
+            tracker = self.trackers[k]
+            why = reason or ("budget" if self.frames >= self.cfg["total_frames"] else "interrupted")
+            summary = {
+                "task": self.cfg["task"],
+                "controller": self.cfg["controller"],
+                "algorithm": self.algorithm,
+                "seed": self.seeds[k],
+                "frames": self.frames,
+                "total_frames": self.cfg["total_frames"],
+                "complete": why != "interrupted",
+                "stop_reason": why,
+                "steps_to_criterion": tracker.steps_to_criterion,
+                "final_rolling_metric": tracker.rolling,
+                "window": tracker.window,
+                "criterion": tracker.criterion,
+                "episodes": len(tracker.scores),
+                "unstable_episodes": tracker.unstable,
+                "wall_time_s": round(self.wall_time_s, 2),
+                "agents_in_process": self.num_agents,
+            }
+            self.write_episodes(k)
+            tmp = self.seed_dirs[k] / "summary.json.tmp"
+            with open(tmp, "w") as f:
+                json.dump(summary, f, indent=2)
+            os.replace(tmp, self.seed_dirs[k] / "summary.json")
+            self.finished[k] = True
+            self.summaries[k] = summary
+            summaries.append(summary)
+            tqdm.write(
+                f"seed {self.seeds[k]}: {why} at {self.frames} steps, steps to criterion "
+                f"{summary['steps_to_criterion']}, rolling score {summary['final_rolling_metric']}"
+            )
+        if not self.active and self._progress is not None:
+            self._progress.close()
+            print(f"logs, checkpoints and summary.json in {self.dir}/seed*")
+        return summaries

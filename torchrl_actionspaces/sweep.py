@@ -1,23 +1,29 @@
-"""The comparison as a sweep: tasks x controllers x algorithms x seeds, one recipe run each.
+"""The comparison as a sweep: tasks x controllers x algorithms x seeds, one recipe process
+per cell training all of that cell's seeds side by side.
 
-    python -m torchrl_actionspaces.sweep --root runs/study                   # everything
+    python -m torchrl_actionspaces.sweep --study --root runs/study          # the study
     python -m torchrl_actionspaces.sweep --tasks hammer --algorithms ppo --seeds 0 \
         --total-frames 300000 --jobs 4 --root runs/demo
     python -m torchrl_actionspaces.sweep --launcher slurm --partition cpu --root runs/study
 
-Each run lives in ROOT/<algorithm>/<task>/<controller>/seed<k> and is a plain recipe run
-(`recipes/ppo.py` or `recipes/sac.py`) with its output in `run.log` there. The sweep is
-idempotent: a run whose summary.json says "complete" (for at least the requested budget)
-is skipped, one with a checkpoint continues with resume=true, any other starts fresh.
+Seed k of a cell lives in ROOT/<algorithm>/<task>/<controller>/seed<k>; the cell's
+process is a plain recipe run (`recipes/ppo.py` or `recipes/sac.py` with `seeds=...`,
+output_dir the cell's directory) logging to run_seeds<...>.log there. The sweep is
+idempotent per seed: a seed whose summary.json says "complete" (for at least the
+requested budget, or stopped at the criterion) is skipped, seeds with checkpoints
+continue together with resume=true, the others start fresh together. `--study` is the
+study: every cell, seeds 0-4, PPO 1M and SAC 500k steps, each seed stopping once it
+reaches the criterion (`stop_at_criterion=true`).
 
-Launchers: `local` runs `--jobs` runs at a time as subprocesses; `slurm` submits one job
-array through submitit, each job requeued from its checkpoint when preempted or timed
-out; `--write-commands FILE` writes one command per line for `slurm/sweep.sbatch`.
+Launchers: `local` runs `--jobs` processes at a time; `slurm` submits one job array
+through submitit, each job requeued from its checkpoints when preempted or timed out;
+`--write-commands FILE` writes one command per line for `slurm/sweep.sbatch`.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import shlex
@@ -32,7 +38,7 @@ from typing import Any
 
 import submitit
 
-from torchrl_actionspaces.config import load_config
+from torchrl_actionspaces.config import load_config, parse_seeds
 from torchrl_actionspaces.defaults import ALGORITHMS
 from torchrl_actionspaces.envs import TASKS
 from torchrl_actionspaces.transforms import CONTROLLERS
@@ -40,31 +46,67 @@ from torchrl_actionspaces.transforms import CONTROLLERS
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 # The paper's order (its table's columns); the sweep starts the costliest first.
 CONTROLLER_ORDER = ("impedance", "inverse_dynamics", "joint_pd", "torque")
-LOG_NAME = "run.log"
 # Keys the sweep sets itself; an override of one of them would break the layout.
-RESERVED_KEYS = ("task", "controller", "seed", "total_frames", "output_dir", "resume")
+RESERVED_KEYS = ("task", "controller", "seed", "seeds", "total_frames", "output_dir", "resume")
 STOP_GRACE_S = 60.0  # how long a stopped run may take to checkpoint before it is killed
+STUDY_FRAMES = {"ppo": 1_000_000, "sac": 500_000}  # the study's budgets per seed
+
+
+def seed_state(run_dir: Path, total_frames: int) -> str:
+    """One seed's state: "complete" (its summary says complete, for at least
+    `total_frames` steps or stopped at the criterion), "resume" (a checkpoint to go on
+    from) or "fresh"."""
+    try:
+        summary = json.loads((run_dir / "summary.json").read_text())
+    except (OSError, ValueError):
+        summary = None
+    if summary and summary.get("complete"):
+        if summary.get("stop_reason") == "criterion" or summary["total_frames"] >= total_frames:
+            return "complete"
+    if any((run_dir / "checkpoints").glob("ckpt_*.pt")):
+        return "resume"
+    return "fresh"
+
+
+def checkpoint_frames(run_dir: Path) -> int | None:
+    """The newest checkpoint's frame count of a seed directory, or None."""
+    frames = [
+        int(p.stem.removeprefix("ckpt_")) for p in (run_dir / "checkpoints").glob("ckpt_*.pt")
+    ]
+    return max(frames, default=None)
 
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One cell x seed of the sweep: which recipe run, where, for how many steps."""
+    """One recipe process of the sweep: one cell (algorithm x task x controller), the
+    seeds it trains (one agent each), where, for how many steps per seed."""
 
     algorithm: str
     task: str
     controller: str
-    seed: int
+    seeds: tuple[int, ...]
     root: Path
     total_frames: int
     overrides: tuple[str, ...] = ()
 
     @property
-    def name(self) -> str:
-        return f"{self.algorithm}/{self.task}/{self.controller}/seed{self.seed}"
+    def cell(self) -> str:
+        return f"{self.algorithm}/{self.task}/{self.controller}"
 
     @property
-    def run_dir(self) -> Path:
-        return self.root / self.name
+    def name(self) -> str:
+        return f"{self.cell}/seeds {','.join(map(str, self.seeds))}"
+
+    @property
+    def cell_dir(self) -> Path:
+        return self.root / self.cell
+
+    def run_dir(self, seed: int) -> Path:
+        return self.cell_dir / f"seed{seed}"
+
+    @property
+    def log_path(self) -> Path:
+        return self.cell_dir / f"run_seeds{'_'.join(map(str, self.seeds))}.log"
 
     def command(self, resume: bool | None) -> list[str]:
         """The recipe command line (progress bar off; `overrides` may turn it back on),
@@ -74,50 +116,51 @@ class RunSpec:
             str(RECIPES / f"{self.algorithm}.py"),
             f"task={self.task}",
             f"controller={self.controller}",
-            f"seed={self.seed}",
+            f"seeds={','.join(map(str, self.seeds))}",
             f"total_frames={self.total_frames}",
-            f"output_dir={self.run_dir}",
+            f"output_dir={self.cell_dir}",
             "progress=false",
             *self.overrides,
             *([] if resume is None else [f"resume={str(resume).lower()}"]),
         ]
 
-    def summary(self) -> dict[str, Any] | None:
-        """The run's summary.json, or None when there is none (or it is unreadable)."""
+    def summary(self, seed: int) -> dict[str, Any] | None:
+        """A seed's summary.json, or None when there is none (or it is unreadable)."""
         try:
-            return json.loads((self.run_dir / "summary.json").read_text())
+            return json.loads((self.run_dir(seed) / "summary.json").read_text())
         except (OSError, ValueError):
             return None
 
     def state(self) -> str:
-        """One of "complete" (nothing to do), "resume" (a checkpoint to go on from), "fresh"."""
-        summary = self.summary()
-        if summary and summary.get("complete") and summary["total_frames"] >= self.total_frames:
-            return "complete"
-        if any((self.run_dir / "checkpoints").glob("ckpt_*.pt")):
-            return "resume"
-        return "fresh"
+        """ "complete" when every seed is, "resume" when they all have checkpoints, else
+        "fresh" (`plan` groups seeds so that a spec is one of these)."""
+        states = {seed_state(self.run_dir(seed), self.total_frames) for seed in self.seeds}
+        return states.pop() if len(states) == 1 else "fresh"
 
     def start(self, **popen: Any) -> subprocess.Popen:
-        """Start the recipe (resuming when there is a checkpoint), output appended to run.log."""
-        resume = self.state() == "resume"
-        command = self.command(resume)
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        with open(self.run_dir / LOG_NAME, "a") as log:
+        """Start the recipe (resuming when there are checkpoints), output appended to its log."""
+        command = self.command(self.state() == "resume")
+        self.cell_dir.mkdir(parents=True, exist_ok=True)
+        with open(self.log_path, "a") as log:
             log.write(f"# {time.strftime('%Y-%m-%d %H:%M:%S')} {shlex.join(command)}\n")
             log.flush()
             return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, **popen)
 
     def outcome(self, returncode: int) -> str:
-        """One line on how a finished process left the run."""
-        summary = self.summary()
-        if returncode != 0 or summary is None:
-            return f"failed (exit code {returncode}), see {self.run_dir / LOG_NAME}"
-        if not summary["complete"]:
-            return f"stopped at {summary['frames']} of {summary['total_frames']} steps"
-        reached = summary["steps_to_criterion"]
-        result = "not reached" if reached is None else f"reached at {reached} steps"
-        return f"complete: criterion {result}, {summary['wall_time_s']:.0f} s"
+        """One line on how a finished process left its seeds."""
+        if returncode != 0:
+            return f"failed (exit code {returncode}), see {self.log_path}"
+        parts = []
+        for seed in self.seeds:
+            summary = self.summary(seed)
+            if summary is None:
+                parts.append(f"seed {seed} no summary")
+            elif not summary["complete"]:
+                parts.append(f"seed {seed} stopped at {summary['frames']}")
+            else:
+                reached = summary["steps_to_criterion"]
+                parts.append(f"seed {seed} {'not reached' if reached is None else reached}")
+        return "complete: criterion " + ", ".join(parts)
 
 
 # --- planning ----------------------------------------------------------------------------
@@ -130,17 +173,6 @@ def parse_list(text: str, valid: tuple[str, ...], what: str) -> list[str]:
             f"unknown {what} {', '.join(unknown) or '(none)'}; valid: {', '.join(valid)}"
         )
     return items
-
-
-def parse_seeds(text: str) -> list[int]:
-    """Seeds as "0,1,2" or a range "0-4"."""
-    seeds: list[int] = []
-    for item in text.split(","):
-        low, _, high = item.strip().partition("-")
-        seeds += range(int(low), int(high or low) + 1)
-    if not seeds or min(seeds) < 0:
-        raise ValueError(f"seeds must be non-negative integers, got {text!r}")
-    return sorted(set(seeds))
 
 
 def parse_frames(text: str | None, algorithms: list[str]) -> dict[str, int | None]:
@@ -184,7 +216,9 @@ def plan(
     frames: dict[str, int | None] | None = None,
     overrides: Sequence[str] = (),
 ) -> list[RunSpec]:
-    """The sweep's runs. Overrides are checked against each recipe's config (an unknown key
+    """The sweep's recipe processes: one per cell for the seeds that are not complete
+    (seeds with checkpoints of the same frame count resume together, the others start
+    fresh together). Overrides are checked against each recipe's config (an unknown key
     raises ValueError before anything starts); a budget of None is the recipe's default."""
     frames = frames or {}
     per_algorithm = split_overrides(overrides, algorithms)
@@ -196,33 +230,40 @@ def plan(
             raise ValueError(f"total frames must be positive, got {total}")
         for task in tasks:
             for controller in controllers:
+                cell = RunSpec(
+                    algorithm, task, controller, (), root.resolve(), total, per_algorithm[algorithm]
+                )
+                groups: dict[object, list[int]] = {}
                 for seed in seeds:
-                    specs.append(
-                        RunSpec(
-                            algorithm,
-                            task,
-                            controller,
-                            seed,
-                            root.resolve(),
-                            total,
-                            per_algorithm[algorithm],
-                        )
-                    )
+                    state = seed_state(cell.run_dir(seed), total)
+                    if state == "complete":
+                        groups.setdefault("complete", []).append(seed)
+                    elif state == "resume":
+                        groups.setdefault(checkpoint_frames(cell.run_dir(seed)), []).append(seed)
+                    else:
+                        groups.setdefault("fresh", []).append(seed)
+                complete = groups.pop("complete", [])
+                if complete:
+                    specs.append(dataclasses.replace(cell, seeds=tuple(complete)))
+                for group in groups.values():
+                    specs.append(dataclasses.replace(cell, seeds=tuple(group)))
     return specs
 
 
 def pending(specs: list[RunSpec]) -> list[RunSpec]:
     """Print what will be launched (fresh or resumed) and what is skipped; return the
-    runs to launch."""
+    processes to launch."""
     todo = []
     for spec in specs:
         state = spec.state()
         if state == "complete":
             print(f"skip    {spec.name}: complete")
         else:
-            print(f"{state:<7} {spec.name} ({spec.total_frames} steps)")
+            print(f"{state:<7} {spec.name} ({spec.total_frames} steps each)")
             todo.append(spec)
-    print(f"{len(todo)} to launch, {len(specs) - len(todo)} complete")
+    seeds = sum(len(spec.seeds) for spec in specs)
+    launched = sum(len(spec.seeds) for spec in todo)
+    print(f"{len(todo)} processes to launch ({launched} seeds), {seeds - launched} seeds complete")
     return todo
 
 
@@ -301,8 +342,8 @@ class RunJob(submitit.helpers.Checkpointable):
                 time.sleep(1.0)
             print(f"{spec.name}: {spec.outcome(self._process.returncode)}", flush=True)
             if spec.state() != "complete":
-                raise RuntimeError(f"{spec.name} did not complete, see {spec.run_dir / LOG_NAME}")
-        return spec.summary()
+                raise RuntimeError(f"{spec.name} did not complete, see {spec.log_path}")
+        return [spec.summary(seed) for seed in spec.seeds]
 
     def checkpoint(self, spec: RunSpec) -> submitit.helpers.DelayedSubmission:
         process = self._process
@@ -314,7 +355,7 @@ class RunJob(submitit.helpers.Checkpointable):
                 time.sleep(0.2)
             if process.poll() is None:
                 process.kill()
-        print(f"{spec.name}: requeued, will resume from {spec.run_dir / 'checkpoints'}", flush=True)
+        print(f"{spec.name}: requeued, will resume from its checkpoints", flush=True)
         return submitit.helpers.DelayedSubmission(RunJob(), spec)
 
 
@@ -370,6 +411,12 @@ def main(argv: list[str] | None = None) -> int:
         help='steps per run: N, or per algorithm "ppo=1000000,sac=250000" '
         "(default: each recipe's config)",
     )
+    parser.add_argument(
+        "--study",
+        action="store_true",
+        help="the study's budgets (ppo=1000000,sac=500000 unless --total-frames) and "
+        "stop_at_criterion=true",
+    )
     parser.add_argument("--launcher", choices=("local", "slurm"), default="local")
     parser.add_argument("--jobs", type=int, default=os.cpu_count(), help="local: runs at once")
     parser.add_argument("--dry-run", action="store_true", help="only print the plan")
@@ -387,14 +434,19 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         algorithms = parse_list(args.algorithms, ALGORITHMS, "algorithm")
+        frames = parse_frames(args.total_frames, algorithms)
+        overrides = list(args.overrides)
+        if args.study:
+            frames = {a: STUDY_FRAMES[a] if n is None else n for a, n in frames.items()}
+            overrides.insert(0, "stop_at_criterion=true")
         specs = plan(
             args.root,
             parse_list(args.tasks, tuple(TASKS), "task"),
             parse_list(args.controllers, tuple(CONTROLLERS), "controller"),
             algorithms,
             parse_seeds(args.seeds),
-            parse_frames(args.total_frames, algorithms),
-            args.overrides,
+            frames,
+            overrides,
         )
     except ValueError as error:
         parser.error(str(error))

@@ -26,10 +26,12 @@ from tensordict.nn import (
     TensorDictModuleBase,
 )
 from tensordict.nn.probabilistic import interaction_type
-from torch import nn
+from torch import Tensor, nn
 from torchrl.data import TensorSpec
 from torchrl.modules import MLP, IndependentNormal, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
+
+from torchrl_actionspaces.algorithms.ensemble import AgentGenerators, StackedMLP, per_agent
 
 
 def _orthogonal(mlp: nn.Module, last_gain: float) -> nn.Module:
@@ -80,28 +82,6 @@ def make_ppo_actor_critic(
     return actor, critic
 
 
-class GaussianPolicy(TensorDictModuleBase):
-    """The actor for the collector, "observation" -> "action", "action_log_prob", on plain
-    tensors (no distribution objects): under random exploration a = loc + scale eps,
-    eps ~ N(0, I) (the draw IndependentNormal makes), log pi(a) = sum(-eps^2 / 2 - log scale
-    - log(2 pi) / 2); otherwise a = loc. It shares the actor's network and parameters."""
-
-    def __init__(self, actor: ProbabilisticActor) -> None:
-        super().__init__()
-        self.in_keys, self.out_keys = ["observation"], ["action", "action_log_prob"]
-        self.net = actor.module[0].module  # observation -> (loc, scale)
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        loc, scale = self.net(tensordict.get("observation"))
-        if interaction_type() is InteractionType.RANDOM:
-            noise = torch.empty_like(loc).normal_()
-            action = loc + noise * scale
-            log_prob = (-0.5 * noise**2 - scale.log() - _HALF_LOG_2PI).sum(-1)
-        else:
-            action, log_prob = loc, (-scale.log() - _HALF_LOG_2PI).sum(-1)
-        return tensordict.set("action", action).set("action_log_prob", log_prob)
-
-
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 
 
@@ -139,3 +119,118 @@ class PaperPPOLoss(ClipPPOLoss):
     def total(losses) -> torch.Tensor:
         """Sum of the loss terms of one forward pass."""
         return sum(v for k, v in losses.items() if k.startswith("loss_"))
+
+
+class PPOAgents(nn.Module):
+    """K PPO agents (one per seed): each one's policy MLP, log-std and value MLP, stacked.
+
+    Built from K single-agent (actor, critic) pairs of `make_ppo_actor_critic`, so agent
+    k starts with exactly the parameters a single-seed run would. `distribution(obs)`
+    gives the Gaussian's loc and scale = max(exp(log_std), 1e-4) (TorchRL's
+    AddStateIndependentNormalScale), `value(obs)` V(s); obs is [K, N, observation].
+    """
+
+    def __init__(self, actors: list[ProbabilisticActor], critics: list[ValueOperator]) -> None:
+        super().__init__()
+        self.num_agents = len(actors)
+        self.policy = StackedMLP.from_modules([a.module[0].module[0] for a in actors])
+        scales = [a.module[0].module[1] for a in actors]
+        self.scale_lb = scales[0].scale_lb
+        # in a submodule, so parameters() lists policy, log-std, value as the actor-critic does
+        self.scale = nn.ParameterDict(
+            {"log_std": torch.stack([s.state_independent_scale.detach() for s in scales])}
+        )
+        self.value_net = StackedMLP.from_modules([c.module for c in critics])
+
+    def distribution(self, obs: Tensor) -> tuple[Tensor, Tensor]:
+        loc = self.policy(obs)
+        log_std = self.scale["log_std"].unsqueeze(1)  # [K, 1, A]
+        scale = (torch.zeros_like(loc) + log_std).exp().clamp_min(self.scale_lb)
+        return loc, scale
+
+    def value(self, obs: Tensor) -> Tensor:
+        return self.value_net(obs)
+
+
+class PPOAgentsPolicy(TensorDictModuleBase):
+    """The K agents' policy for the collector on agent-major rows: "observation" [K n, .]
+    -> "action", "action_log_prob". Under random exploration a = loc + scale eps with
+    eps ~ N(0, I) from agent k's own generator and log pi(a) = sum(-eps^2 / 2 - log scale
+    - log(2 pi) / 2) (what IndependentNormal draws and evaluates); otherwise a = loc."""
+
+    def __init__(self, agents: PPOAgents, generators: AgentGenerators) -> None:
+        super().__init__()
+        self.in_keys, self.out_keys = ["observation"], ["action", "action_log_prob"]
+        self.agents = agents
+        self.generators = generators
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        obs = tensordict.get("observation")
+        loc, scale = self.agents.distribution(per_agent(obs, self.agents.num_agents))
+        if interaction_type() is InteractionType.RANDOM:
+            noise = self.generators.normal(loc.shape[1:])
+            action = loc + noise * scale
+            log_prob = (-0.5 * noise**2 - scale.log() - _HALF_LOG_2PI).sum(-1)
+        else:
+            action, log_prob = loc, (-scale.log() - _HALF_LOG_2PI).sum(-1)
+        return tensordict.set("action", action.reshape(obs.shape[0], -1)).set(
+            "action_log_prob", log_prob.reshape(-1)
+        )
+
+
+def _mean(x: Tensor, mask: Tensor | None) -> Tensor:
+    """Per-agent mean over the batch dimension of x [K, M] (valid entries only)."""
+    if mask is None:
+        return x.mean(1)
+    return (x * mask).sum(1) / mask.sum(1).clamp_min(1)
+
+
+def _standardize(x: Tensor, mask: Tensor | None) -> Tensor:
+    """(x - mean) / max(std, float32 resolution) per agent, std with Bessel's correction
+    (TorchRL's advantage normalisation), over the valid entries of x [K, M]."""
+    eps = torch.finfo(torch.float).resolution
+    if mask is None:
+        return (x - x.mean(1, keepdim=True)) / x.std(1, keepdim=True).clamp_min(eps)
+    count = mask.sum(1, keepdim=True)
+    loc = (x * mask).sum(1, keepdim=True) / count.clamp_min(1)
+    var = ((x - loc) ** 2 * mask).sum(1, keepdim=True) / (count - 1).clamp_min(1)
+    return (x - loc) / var.sqrt().clamp_min(eps)
+
+
+def ppo_agents_loss(
+    agents: PPOAgents,
+    batch: dict[str, Tensor],
+    *,
+    clip_epsilon: float = 0.2,
+    ent_coef: float = 0.01,
+    vf_coef: float = 0.5,
+) -> dict[str, Tensor]:
+    """`PaperPPOLoss` (ClipPPOLoss as PPO2) for each agent on its own minibatch.
+
+    `batch` holds [K, M, ...] tensors: observation, action, action_log_prob, advantage,
+    state_value (V before the update), value_target, and optionally mask (bool [K, M]:
+    the transitions that count). Returns each loss term per agent, shape [K].
+    """
+    mask = batch.get("mask")
+    loc, scale = agents.distribution(batch["observation"])
+    action = batch["action"]
+    log_prob = (
+        -((action - loc) ** 2) / (2 * scale**2) - scale.log() - math.log(math.sqrt(2 * math.pi))
+    ).sum(-1)
+    advantage = _standardize(batch["advantage"], mask)
+    log_weight = log_prob - batch["action_log_prob"]
+    low, high = math.log1p(-clip_epsilon), math.log1p(clip_epsilon)
+    gain = torch.minimum(
+        log_weight.exp() * advantage, log_weight.clamp(low, high).exp() * advantage
+    )
+    entropy = (0.5 + 0.5 * math.log(2 * math.pi) + torch.log(scale)).sum(-1)
+    value = agents.value(batch["observation"]).squeeze(-1)
+    old_value, target = batch["state_value"], batch["value_target"]
+    clipped = old_value + (value - old_value).clamp(-clip_epsilon, clip_epsilon)
+    value_loss = torch.maximum((target - value) ** 2, (target - clipped) ** 2)
+    return {
+        "loss_objective": _mean(-gain, mask),
+        "loss_entropy": _mean(-ent_coef * entropy, mask),
+        "loss_critic": _mean(0.5 * vf_coef * value_loss, mask),
+        "entropy": _mean(entropy, mask).detach(),
+    }

@@ -1,13 +1,23 @@
-"""SAC as in the paper: the first version (stable-baselines SAC) on TorchRL's SACLoss.
+"""SAC as in the paper: the first version, with stable-baselines 2.5.0's semantics.
 
-Separate networks with two hidden layers of 64 and ReLU: a tanh-squashed Gaussian
-policy (state-dependent std) mapped onto the action bound, two Q networks Q(s, a) and a
-state-value network V(s) with a Polyak-averaged target V' (no target Q networks):
+Per agent, separate networks with two hidden layers of 64 and ReLU: a tanh-squashed
+Gaussian policy pi(s) -> (mu, log sigma), log sigma clipped to [-20, 2]; two Q networks
+Q_i(s, a) and a state-value network V(s) with a Polyak-averaged target V' (no target Q
+networks). Actions are in normalised units a in [-1, 1] everywhere inside SAC (the
+policy's output, the replay buffer, the Q networks' input, log pi and the entropy
+target); the env receives mid + half a, the controller's bound. With one draw
+a~ = tanh(u), u ~ N(mu, sigma), from the policy at s, and
+log pi(a~|s) = log N(u; mu, sigma) - sum log(1 - tanh(u)^2 + 1e-6):
 
-    L_Q = (Q_i(s, a) - (r + gamma (1 - terminated) V'(s')))^2
-    L_V = (V(s) - (min_i Q_i(s, a~) - alpha log pi(a~|s)))^2,   a~ ~ pi(.|s)
-    L_pi = alpha log pi(a~|s) - min_i Q_i(s, a~)
-    L_alpha = -log(alpha) (log pi(a~|s) + target_entropy),   target_entropy = -dim(A)
+    L_Q = sum_i 0.5 mean (Q_i(s, a) - (r + gamma (1 - terminated) V'(s')))^2
+    L_V = 0.5 mean (V(s) - (min_i Q_i(s, a~) - alpha log pi(a~|s)))^2
+    L_pi = mean (alpha log pi(a~|s) - Q_1(s, a~))
+    L_alpha = -mean log(alpha) (log pi(a~|s) - dim(A))
+
+(stable_baselines/sac/sac.py: the policy loss on Q1 only, each Q on the full batch, one
+draw for V's target and the policy loss, the entropy target -dim(A) in normalised
+units.) Each loss term's gradient reaches only its own networks. K agents (one per
+seed) are one `SACAgents` module of stacked parameters; every term is per agent.
 """
 
 from __future__ import annotations
@@ -15,276 +25,218 @@ from __future__ import annotations
 import math
 
 import torch
-import torch.nn.functional as F
-from tensordict import TensorDict, TensorDictBase
-from tensordict.nn import (
-    InteractionType,
-    NormalParamExtractor,
-    TensorDictModule,
-    TensorDictModuleBase,
-)
+from tensordict import TensorDictBase
+from tensordict.nn import InteractionType, TensorDictModuleBase
 from tensordict.nn.probabilistic import interaction_type
 from torch import Tensor, nn
-from torchrl.data import TensorSpec
-from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
-from torchrl.objectives import SACLoss, SoftUpdate, ValueEstimators
+from torchrl.modules import MLP
 
+from torchrl_actionspaces.algorithms.ensemble import (
+    AgentGenerators,
+    PerAgent,
+    StackedMLP,
+    per_agent,
+)
+
+LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # stable-baselines' clip of the policy's log-std
+SQUASH_EPS = 1e-6  # stable-baselines' log(1 - tanh(u)^2 + eps)
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 
 
 def make_sac_networks(
-    observation_size: int, action_spec: TensorSpec, hidden: int = 64
-) -> tuple[ProbabilisticActor, ValueOperator, ValueOperator]:
-    """Squashed-Gaussian actor, Q(s, a) network and V(s) network on "observation"."""
-    action_dim = action_spec.shape[-1]
-    policy = TensorDictModule(
-        nn.Sequential(
-            MLP(
-                in_features=observation_size,
-                out_features=2 * action_dim,
-                num_cells=[hidden, hidden],
-                activation_class=nn.ReLU,
-            ),
-            NormalParamExtractor(scale_mapping="biased_softplus_1.0", scale_lb=1e-4),
-        ),
-        in_keys=["observation"],
-        out_keys=["loc", "scale"],
-    )
-    space = action_spec.space
-    actor = ProbabilisticActor(
-        policy,
-        in_keys=["loc", "scale"],
-        spec=action_spec,
-        distribution_class=TanhNormal,
-        distribution_kwargs={"low": space.low[0], "high": space.high[0]},
-        return_log_prob=False,
-    )
-    qvalue = ValueOperator(
-        MLP(
-            in_features=observation_size + action_dim,
-            out_features=1,
+    observation_size: int, action_dim: int, hidden: int = 64
+) -> tuple[MLP, MLP, MLP, MLP]:
+    """One agent's policy (observation -> mu, log sigma), Q1, Q2 (observation + action
+    -> Q) and V (observation -> V) MLPs, PyTorch's default initialisation."""
+
+    def mlp(n_in: int, n_out: int) -> MLP:
+        return MLP(
+            in_features=n_in,
+            out_features=n_out,
             num_cells=[hidden, hidden],
             activation_class=nn.ReLU,
-        ),
-        in_keys=["observation", "action"],
+        )
+
+    q_in = observation_size + action_dim
+    return (
+        mlp(observation_size, 2 * action_dim),
+        mlp(q_in, 1),
+        mlp(q_in, 1),
+        mlp(observation_size, 1),
     )
-    value = ValueOperator(
-        MLP(
-            in_features=observation_size,
-            out_features=1,
-            num_cells=[hidden, hidden],
-            activation_class=nn.ReLU,
-        ),
-        in_keys=["observation"],
-    )
-    return actor, qvalue, value
 
 
-def squashed_normal_sample(
-    loc: Tensor, scale: Tensor, mid: Tensor, half: Tensor
-) -> tuple[Tensor, Tensor]:
-    """A reparametrised draw of TanhNormal(loc, scale) on the bound mid +- half and its
-    log-probability: what TorchRL's TanhNormal.rsample_and_log_prob computes (the same
-    standard-normal draw), without building the distribution object."""
-    noise = torch.empty_like(loc).normal_()
-    preimage = loc + noise * scale
-    limit = 1.0 - torch.finfo(loc.dtype).resolution  # TorchRL's safe tanh
-    action = torch.tanh(preimage).clamp(-limit, limit) * half + mid
-    # log N(preimage; loc, scale) - log |d action / d preimage|, with torch's
-    # log(1 - tanh(x)^2) = 2 (log 2 - x - softplus(-2 x)); constants summed apart
-    terms = 2.0 * (preimage + F.softplus(-2.0 * preimage)) - 0.5 * noise.square() - scale.log()
-    constant = loc.shape[-1] * (_HALF_LOG_2PI + 2.0 * math.log(2.0)) + half.log().sum()
-    return action, terms.sum(-1) - constant
+def squashed_sample(mu: Tensor, log_std: Tensor, noise: Tensor) -> tuple[Tensor, Tensor]:
+    """a = tanh(mu + sigma noise) and log pi(a) = log N(u; mu, sigma) - sum log(1 - a^2 +
+    1e-6), summed over the action's dimensions (stable-baselines' squashed Gaussian)."""
+    u = mu + noise * log_std.exp()
+    action = torch.tanh(u)
+    log_prob = (-0.5 * noise**2 - log_std - _HALF_LOG_2PI).sum(-1)
+    return action, log_prob - torch.log(1.0 - action**2 + SQUASH_EPS).sum(-1)
 
 
-class SquashedGaussianPolicy(TensorDictModuleBase):
-    """The actor's policy for the collector, "observation" -> "action", on plain tensors
-    (no distribution objects, no TensorDictModule dispatch): a draw of its TanhNormal
-    under random exploration (the collector's; the same draw ProbabilisticActor makes),
-    otherwise TanhNormal's deterministic sample (the squashed mean, the actor's default).
-    It shares the actor's network and parameters."""
+class SACAgents(nn.Module):
+    """K SAC agents (one per seed) as stacked networks, built from each agent's
+    `make_sac_networks` MLPs; the target V' starts as a copy of V. `log_alpha` [K]."""
 
-    def __init__(self, actor: ProbabilisticActor) -> None:
+    def __init__(self, networks: list[tuple[MLP, MLP, MLP, MLP]], alpha_init: float) -> None:
         super().__init__()
-        self.in_keys, self.out_keys = ["observation"], ["action"]
-        self.net = actor.module[0].module  # observation -> (loc, scale)
-        bound = actor.module[1].distribution_kwargs
-        self.register_buffer("action_mid", (bound["high"] + bound["low"]) / 2, persistent=False)
-        self.register_buffer("action_half", (bound["high"] - bound["low"]) / 2, persistent=False)
+        self.num_agents = len(networks)
+        self.policy = StackedMLP.from_modules([n[0] for n in networks])
+        self.q1 = StackedMLP.from_modules([n[1] for n in networks])
+        self.q2 = StackedMLP.from_modules([n[2] for n in networks])
+        self.value = StackedMLP.from_modules([n[3] for n in networks])
+        self.target_value = StackedMLP.from_modules([n[3] for n in networks])
+        self.target_value.requires_grad_(False)
+        self.log_alpha = nn.Parameter(torch.full((self.num_agents,), math.log(alpha_init)))
 
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        loc, scale = self.net(tensordict.get("observation"))
-        if interaction_type() is InteractionType.RANDOM:
-            action = squashed_normal_sample(loc, scale, self.action_mid, self.action_half)[0]
-        else:
-            limit = 1.0 - torch.finfo(loc.dtype).resolution
-            action = torch.tanh(loc).clamp(-limit, limit) * self.action_half + self.action_mid
-        return tensordict.set("action", action)
+    def policy_params(self, obs: Tensor) -> tuple[Tensor, Tensor]:
+        """mu and the clipped log sigma at obs [K, N, observation]."""
+        mu, log_std = self.policy(obs).chunk(2, -1)
+        return mu, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+
+    def update_target(self, tau: float) -> None:
+        """V' <- (1 - tau) V' + tau V."""
+        with torch.no_grad():
+            torch._foreach_lerp_(
+                list(self.target_value.parameters()), list(self.value.parameters()), tau
+            )
 
 
-class PaperSACLoss(SACLoss):
-    """SACLoss configured as stable-baselines SAC (SAC v1, the paper's).
+def _q(net: StackedMLP, obs: Tensor, action: Tensor, detach: bool = False) -> Tensor:
+    x = torch.cat([obs, action], -1)
+    if not detach:
+        return net(x).squeeze(-1)
+    last = len(net.layers) - 1
+    for i, layer in enumerate(net.layers):
+        x = torch.baddbmm(layer.bias.detach(), x, layer.weight.detach().transpose(1, 2))
+        if i < last:
+            x = net.activation(x)
+    return x.squeeze(-1)
 
-    `forward` computes SACLoss's first-version losses (same terms, same random draws in
-    the same order: the value target's action, then the policy's) straight on the
-    tensors: the policy network runs once on s and serves both draws, both draws go
-    through one batched pass of the two Q networks, the two Q networks run as batched
-    matrix products over their stacked parameters, and the target value network alone
-    gives V'(s') (SACLoss's value estimator also runs the policy on s' and discards it).
-    On these small networks (batch 64, one CPU thread) the forward takes about 0.8 ms
-    against 6.9 ms on SACLoss's TensorDict path, which `reference_forward` keeps for tests.
 
-    Args:
-        gamma: discount. alpha_init: initial entropy coefficient (adapted towards
-        target_entropy = -dim(A)).
-    """
+def sac_agents_loss(
+    agents: SACAgents, batch: dict[str, Tensor], noise: Tensor, *, gamma: float
+) -> dict[str, Tensor]:
+    """The four losses of the module docstring for each agent, shape [K], on its own
+    batch: [K, B, ...] tensors observation, action (normalised), reward, terminated,
+    next_observation; `noise` [K, B, A] is the standard-normal draw for a~."""
+    obs, action = batch["observation"], batch["action"]
+    alpha = agents.log_alpha.exp().detach().unsqueeze(-1)
+    with torch.no_grad():
+        next_value = agents.target_value(batch["next_observation"]).squeeze(-1)
+        q_target = batch["reward"] + (1.0 - batch["terminated"]) * gamma * next_value
+    loss_qvalue = 0.5 * ((agents.q1(torch.cat([obs, action], -1)).squeeze(-1) - q_target) ** 2)
+    loss_qvalue = loss_qvalue + 0.5 * (
+        (agents.q2(torch.cat([obs, action], -1)).squeeze(-1) - q_target) ** 2
+    )
+    mu, log_std = agents.policy_params(obs)
+    policy_action, log_prob = squashed_sample(mu, log_std, noise)
+    q1_pi = _q(agents.q1, obs, policy_action, detach=True)
+    q2_pi = _q(agents.q2, obs, policy_action, detach=True)
+    v_target = (torch.minimum(q1_pi, q2_pi) - alpha * log_prob).detach()
+    loss_value = 0.5 * (agents.value(obs).squeeze(-1) - v_target) ** 2
+    loss_actor = alpha * log_prob - q1_pi
+    target_entropy = -float(action.shape[-1])
+    loss_alpha = -agents.log_alpha.unsqueeze(-1) * (log_prob.detach() + target_entropy)
+    return {
+        "loss_actor": loss_actor.mean(1),
+        "loss_qvalue": loss_qvalue.mean(1),
+        "loss_value": loss_value.mean(1),
+        "loss_alpha": loss_alpha.mean(1),
+        "alpha": alpha.squeeze(-1),
+        "entropy": -log_prob.detach().mean(1),
+    }
+
+
+class SACAgentsPolicy(TensorDictModuleBase):
+    """The K agents' policy for the collector on agent-major rows: "observation" [K n, .]
+    -> "action_unit" (normalised, in [-1, 1]) and "action" = mid + half action_unit (the
+    env's). Under random exploration a draw of the squashed Gaussian (noise from agent
+    k's own generator), or uniform in [-1, 1] while `warmup` is set (stable-baselines'
+    random actions before learning starts); otherwise tanh(mu)."""
 
     def __init__(
-        self,
-        actor: ProbabilisticActor,
-        qvalue: ValueOperator,
-        value: ValueOperator,
-        *,
-        gamma: float = 0.99,
-        alpha_init: float = 1.0,
+        self, agents: SACAgents, generators: AgentGenerators, mid: Tensor, half: Tensor
     ) -> None:
-        super().__init__(
-            actor,
-            qvalue,
-            value,
-            num_qvalue_nets=2,
-            loss_function="l2",
-            alpha_init=alpha_init,
-            target_entropy="auto",
-            delay_value=True,
-            delay_qvalue=False,
-        )
-        self.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
-        self.gamma = gamma
-        # the policy's own network, observation -> (loc, scale), whose parameters are
-        # actor_network_params' leaves; not registered, so the state_dict is SACLoss's
-        self.__dict__["_policy_net"] = actor.module[0].module
-        low, high = (
-            actor.module[1].distribution_kwargs["low"],
-            actor.module[1].distribution_kwargs["high"],
-        )
-        self.register_buffer("_action_mid", (high + low) / 2, persistent=False)
-        self.register_buffer("_action_half", (high - low) / 2, persistent=False)
-        for name in ("qvalue", "value"):
-            mlp = getattr(self, f"{name}_network").module
-            kinds = [type(m) for m in mlp]
-            if kinds != [nn.Linear, nn.ReLU, nn.Linear, nn.ReLU, nn.Linear]:
-                raise TypeError(
-                    f"{name} network must be Linear-ReLU-Linear-ReLU-Linear, got {kinds}"
-                )
-
-    def reference_forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        """TorchRL's SACLoss.forward (the TensorDict path), for comparison."""
-        return super().forward(tensordict)
-
-    def _squashed_sample(self, loc: Tensor, scale: Tensor) -> tuple[Tensor, Tensor]:
-        return squashed_normal_sample(loc, scale, self._action_mid, self._action_half)
-
-    def _layers(self, name: str) -> list[tuple[Tensor, Tensor]]:
-        """(weight, bias) of each linear layer of `<name>_network_params`: the leaves
-        themselves (updated in place by the optimiser, SoftUpdate and load_state_dict),
-        looked up once; `_apply` (.to() and the like, which may replace them) clears this."""
-        cache = self.__dict__.setdefault("_layer_cache", {})
-        if name not in cache:
-            params = getattr(self, f"{name}_network_params")
-            cache[name] = [
-                (params.get(("module", i, "weight")), params.get(("module", i, "bias")))
-                for i in ("0", "2", "4")
-            ]
-        return cache[name]
-
-    def _apply(self, *args, **kwargs):
-        self.__dict__.pop("_layer_cache", None)
-        return super()._apply(*args, **kwargs)
-
-    @staticmethod
-    def _q(layers: list[tuple[Tensor, Tensor]], obs: Tensor, action: Tensor) -> Tensor:
-        """Both Q networks at once: obs, action [2, B, .] -> Q [2, B]."""
-        x = torch.cat([obs, action], -1)
-        for i, (weight, bias) in enumerate(layers):
-            x = torch.baddbmm(bias.unsqueeze(-2), x, weight.transpose(-1, -2))
-            if i < len(layers) - 1:
-                x = F.relu(x)
-        return x.squeeze(-1)
-
-    @staticmethod
-    def _v(layers: list[tuple[Tensor, Tensor]], obs: Tensor) -> Tensor:
-        x = obs
-        for i, (weight, bias) in enumerate(layers):
-            x = F.linear(x, weight, bias)
-            if i < len(layers) - 1:
-                x = F.relu(x)
-        return x.squeeze(-1)
+        super().__init__()
+        self.in_keys, self.out_keys = ["observation"], ["action", "action_unit"]
+        self.agents = agents
+        self.generators = generators
+        self.register_buffer("action_mid", mid, persistent=False)
+        self.register_buffer("action_half", half, persistent=False)
+        self.warmup = False
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         obs = tensordict.get("observation")
-        action = tensordict.get("action")
-        reward = tensordict.get(("next", "reward"))
-        terminated = tensordict.get(("next", "terminated"))
-        batch = obs.shape[0]
-        nets = self.num_qvalue_nets
-        alpha = self._alpha
-        q_layers = self._layers("qvalue")
-        # Q: each network on its half of the batch, towards r + gamma (1 - term) V'(s')
-        with torch.no_grad():
-            next_value = self._v(
-                self._layers("target_value"), tensordict.get(("next", "observation"))
-            )
-            target = (reward + self.gamma * (~terminated).int() * next_value.unsqueeze(-1)).squeeze(
-                -1
-            )
-        q_pred = self._q(
-            q_layers,
-            obs.reshape(nets, -1, obs.shape[-1]),
-            action.reshape(nets, -1, action.shape[-1]),
+        rows = obs.shape[0]
+        if self.warmup:
+            shape = (rows // self.agents.num_agents, self.action_mid.shape[-1])
+            unit = 2.0 * self.generators.rand(shape) - 1.0
+        else:
+            mu, log_std = self.agents.policy_params(per_agent(obs, self.agents.num_agents))
+            if interaction_type() is InteractionType.RANDOM:
+                unit = squashed_sample(mu, log_std, self.generators.normal(mu.shape[1:]))[0]
+            else:
+                unit = torch.tanh(mu)
+        unit = unit.reshape(rows, -1)
+        action = self.action_mid + self.action_half * unit
+        return tensordict.set("action_unit", unit).set("action", action)
+
+
+class AgentReplayBuffer:
+    """K replay buffers of `capacity` transitions, one per agent, in one storage: tensors
+    [K, capacity, ...], each agent its own write position and size (a transition left out
+    for one agent, e.g. unstable, does not shift the others). `sample` draws each agent's
+    batch uniformly from that agent's transitions only, with its own generator."""
+
+    def __init__(self, num_agents: int, capacity: int) -> None:
+        self.num_agents, self.capacity = num_agents, capacity
+        self.storage: dict[str, Tensor] = {}
+        self.cursor = torch.zeros(num_agents, dtype=torch.long)
+        self.size = torch.zeros(num_agents, dtype=torch.long)
+
+    def __len__(self) -> int:
+        return int(self.size.min())
+
+    def extend(self, data: dict[str, Tensor], valid: Tensor) -> None:
+        """Store one transition per agent, data[key] [K, ...], for the agents in `valid`."""
+        if not self.storage:
+            self.storage = {
+                key: torch.zeros(
+                    self.num_agents, self.capacity, *value.shape[1:], dtype=value.dtype
+                )
+                for key, value in data.items()
+            }
+        agents = valid.nonzero().squeeze(-1)
+        positions = self.cursor[agents]
+        for key, value in data.items():
+            self.storage[key][agents, positions] = value[agents]
+        self.cursor[agents] = (positions + 1) % self.capacity
+        self.size[agents] = torch.clamp(self.size[agents] + 1, max=self.capacity)
+
+    def sample(self, batch_size: int, generators: AgentGenerators) -> dict[str, Tensor]:
+        """[K, batch_size, ...] tensors: agent k's rows drawn uniformly from its own data."""
+        index = torch.stack(
+            [
+                torch.randint(int(n), (batch_size,), generator=g)
+                for n, g in zip(self.size.tolist(), generators.generators, strict=True)
+            ]
         )
-        loss_qvalue = F.mse_loss(q_pred, target.reshape(nets, -1), reduction="none").mean()
-        # the policy on s: one draw for V's target (no gradient), one for the policy loss
-        loc, scale = self._policy_net(obs)
-        with torch.no_grad():
-            value_action, value_log_prob = self._squashed_sample(loc.detach(), scale.detach())
-        policy_action, log_prob = self._squashed_sample(loc, scale)
-        q_min = self._q(
-            [(weight.detach(), bias.detach()) for weight, bias in q_layers],
-            torch.cat([obs, obs]).expand(nets, -1, -1),
-            torch.cat([value_action, policy_action]).expand(nets, -1, -1),
-        ).min(0)[0]
-        value_target = q_min[:batch].detach() - alpha * value_log_prob
-        loss_value = F.mse_loss(self._v(self._layers("value"), obs), value_target)
-        loss_actor = (alpha * log_prob - q_min[batch:]).mean()
-        log_prob = log_prob.detach()
-        loss_alpha = (-self.log_alpha * (log_prob + self.target_entropy)).mean()
-        return TensorDict(
-            {
-                "loss_actor": loss_actor,
-                "loss_qvalue": loss_qvalue,
-                "loss_alpha": loss_alpha,
-                "loss_value": loss_value,
-                "alpha": alpha,
-                "entropy": -log_prob.mean(),
-            },
-            batch_size=[],
+        agent = torch.arange(self.num_agents).unsqueeze(-1)
+        return {key: value[agent, index] for key, value in self.storage.items()}
+
+    def state_dict(self) -> dict:
+        """Each agent's storage (an entry of a PerAgent list), write positions and sizes."""
+        storage = PerAgent(
+            {key: value[k] for key, value in self.storage.items()} for k in range(self.num_agents)
         )
+        return {"storage": storage, "cursor": self.cursor, "size": self.size}
 
-
-class PolyakUpdate(SoftUpdate):
-    """TorchRL's SoftUpdate (target <- (1 - tau) target + tau source) as one foreach
-    lerp over all target leaves instead of one TensorDict operation per network."""
-
-    def step(self) -> None:
-        if not self.initialized:
-            raise RuntimeError("PolyakUpdate must be initialized (init_()) before step()")
-        pairs = self.__dict__.get("_pairs")
-        if pairs is None:
-            sources, targets = [], []
-            for key, source in self._sources.items(True, True):
-                key = key if isinstance(key, tuple) else (key,)
-                sources.append(source.data)
-                targets.append(self._targets.get(("target_" + key[0], *key[1:])).data)
-            pairs = self.__dict__["_pairs"] = (targets, sources)
-        torch._foreach_lerp_(*pairs, 1 - self.eps)
+    def load_state_dict(self, state: dict) -> None:
+        per_agent_storage = list(state["storage"])
+        self.storage = {
+            key: torch.stack([agent[key] for agent in per_agent_storage])
+            for key in per_agent_storage[0]
+        }
+        self.cursor, self.size = state["cursor"].clone(), state["size"].clone()

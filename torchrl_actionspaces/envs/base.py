@@ -17,6 +17,8 @@ r(state) (multiplied by the substep duration 0.01 s here) and the metric.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import mujoco
 import mujoco.batch
 import numpy as np
@@ -45,7 +47,10 @@ class ArmTaskEnv(EnvBase):
 
     Args:
         num_envs: number of worlds stepped together (the batch size).
-        seed: seed of the env's random generator (start-state noise, task randomisation).
+        seed: seed of the env's random generator (start-state noise, task randomisation),
+            or a sequence of K seeds: the worlds then form K equal blocks of
+            num_envs / K, block k drawing from its own generator seeded seeds[k] (one
+            block per agent when K agents train side by side).
         device: torch device of the output tensors.
         physics_steps_per_substep: physics steps per 0.01 s substep; the physics
             timestep is 0.01 s / this (1 as released; 5 gives 0.002 s).
@@ -69,7 +74,7 @@ class ArmTaskEnv(EnvBase):
         self,
         num_envs: int = 1,
         *,
-        seed: int | None = None,
+        seed: int | Sequence[int] | None = None,
         device: str | torch.device = "cpu",
         physics_steps_per_substep: int = 1,
         unstable_speed_rad_s: float = 50.0,
@@ -350,6 +355,7 @@ class ArmTaskEnv(EnvBase):
         index = np.asarray(list(indices), dtype=np.int64)
         d = self._scratch
         for i in index:
+            self.rng = self._rngs[i // self._block_size]
             mujoco.mj_resetData(self.model, d)
             self._initial_state(int(i), d)
             mujoco.mj_getState(self.model, d, self.batch.state[i], _STATE_INTEGRATION)
@@ -369,8 +375,32 @@ class ArmTaskEnv(EnvBase):
             self.reset_worlds(np.flatnonzero(mask.reshape(self.num_envs).cpu().numpy()))
         return self._output(with_reward=False)
 
-    def _set_seed(self, seed: int | None) -> None:
-        self.rng = np.random.default_rng(seed)
+    def set_seed(
+        self, seed: int | Sequence[int] | None = None, static_seed: bool = False
+    ) -> int | None:
+        """Seed the worlds' generators: one seed, or one per block of worlds (see `seed`)."""
+        if isinstance(seed, Sequence):
+            self._set_seed(seed)
+            return None
+        return super().set_seed(seed, static_seed)
+
+    def _set_seed(self, seed: int | Sequence[int] | None) -> None:
+        seeds = list(seed) if isinstance(seed, Sequence) else [seed]
+        if not seeds or self.num_envs % len(seeds):
+            raise ValueError(
+                f"{len(seeds)} seeds cannot split {self.num_envs} worlds into equal blocks"
+            )
+        self._rngs = [np.random.default_rng(s) for s in seeds]
+        self._block_size = self.num_envs // len(seeds)
+        self.rng = self._rngs[0]
+
+    def rng_state(self) -> list[dict]:
+        """The state of each block's generator (for checkpoints)."""
+        return [rng.bit_generator.state for rng in self._rngs]
+
+    def set_rng_state(self, state: list[dict]) -> None:
+        for rng, saved in zip(self._rngs, state, strict=True):
+            rng.bit_generator.state = saved
 
 
 def check_finite(values: np.ndarray, what: str) -> None:
