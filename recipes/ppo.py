@@ -24,7 +24,7 @@ from torchrl_actionspaces.runs import Run, seed_everything, stable_transitions
 
 def main(argv: list[str]) -> dict:
     # --- settings ---------------------------------------------------------------------
-    cfg = load_config(Path(__file__).with_suffix(".yaml"), argv)
+    cfg = load_config(Path(__file__).with_suffix(".yaml"), argv, algorithm="ppo")
     for key in ("frames_per_batch", "num_envs", "epochs", "num_minibatches"):
         if cfg[key] <= 0:
             raise ValueError(f"{key} must be positive, got {cfg[key]}")

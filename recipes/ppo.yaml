@@ -3,6 +3,9 @@
 task: hammer               # peg_insertion | hammer | pushing
 controller: impedance      # torque | joint_pd | inverse_dynamics | impedance
 seed: 0
+profile: paper             # paper | released (torchrl_actionspaces/profiles.py)
+released: ""               # differences switched to their released value, e.g. ppo_lr,hammer_episode
+paper: ""                  # differences switched to their paper value
 total_frames: 1000000      # environment (policy) steps, summed over envs
 output_dir: runs/ppo_hammer_impedance_seed0
 resume: false              # continue from the latest checkpoint in output_dir

@@ -4,6 +4,10 @@ Keys are dotted for nested sections (`logger.backend=wandb`). A value is parsed 
 (`lr=1e-3`, `resume=true`, `controller_settings.bound=[1, 1, 1, 0.5, 0.5, 0.5]`) and must
 match the type of its default; sections whose default is an empty mapping
 (`controller_settings`, `env_settings`) accept any key, checked later by `make_env`.
+
+A config with a `profile` key (the recipes') is resolved for its task x controller x
+algorithm cell (`torchrl_actionspaces.profiles`): yaml defaults < the profile's values
+< explicit overrides.
 """
 
 from __future__ import annotations
@@ -14,15 +18,42 @@ from typing import Any
 
 import yaml
 
+from torchrl_actionspaces.profiles import check_profile, profile_overrides
+
 Config = dict[str, Any]
 FREE_SECTIONS = ("controller_settings", "env_settings")
 
 
-def load_config(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Config:
-    """Defaults from the YAML file at `path`, then each `key=value` override in order."""
+def load_config(
+    path: str | Path, overrides: list[str] | tuple[str, ...] = (), algorithm: str | None = None
+) -> Config:
+    """Defaults from the YAML file at `path`, then each `key=value` override in order.
+
+    With a `profile` key in the file, the profile's values for the cell (task and
+    controller as overridden, `algorithm`) go between the two; without `algorithm` the
+    profile's names are only checked.
+    """
     with open(path) as f:
         cfg = yaml.safe_load(f)
+    explicit = apply_overrides(cfg, overrides)
+    if "profile" not in cfg:
+        return explicit
+    rows = {k: _names(explicit[k]) for k in ("released", "paper")}
+    check_profile(explicit["profile"], **rows)
+    if algorithm is None:
+        return explicit
+    values = profile_overrides(
+        explicit["profile"], explicit["task"], explicit["controller"], algorithm, **rows
+    )
+    cfg = copy.deepcopy(cfg)
+    for key, value in values.items():
+        _set(cfg, key, value)
     return apply_overrides(cfg, overrides)
+
+
+def _names(text: str | None) -> tuple[str, ...]:
+    """Comma-separated names ("ppo_lr,hammer_episode") as a tuple; None or "" is empty."""
+    return tuple(name.strip() for name in (text or "").split(",") if name.strip())
 
 
 def _keys(cfg: Config, prefix: str = "") -> list[str]:
@@ -61,14 +92,18 @@ def apply_overrides(cfg: Config, overrides: list[str] | tuple[str, ...]) -> Conf
         key, sep, raw = item.partition("=")
         if not sep or not key:
             raise ValueError(f"override {item!r} is not of the form key=value")
-        value = yaml.safe_load(raw) if raw else None
-        *sections, leaf = key.split(".")
-        node = cfg
-        for part in sections:
-            node = node.get(part) if isinstance(node, dict) else None
-        if not isinstance(node, dict) or (
-            leaf not in node and not (len(sections) == 1 and sections[0] in FREE_SECTIONS)
-        ):
-            raise ValueError(f"unknown config key {key!r}; valid keys: {', '.join(_keys(cfg))}")
-        node[leaf] = _check_type(key, node[leaf], value) if leaf in node else value
+        _set(cfg, key, yaml.safe_load(raw) if raw else None)
     return cfg
+
+
+def _set(cfg: Config, key: str, value: Any) -> None:
+    """cfg[dotted key] = value, in place; unknown keys and wrong types raise ValueError."""
+    *sections, leaf = key.split(".")
+    node = cfg
+    for part in sections:
+        node = node.get(part) if isinstance(node, dict) else None
+    if not isinstance(node, dict) or (
+        leaf not in node and not (len(sections) == 1 and sections[0] in FREE_SECTIONS)
+    ):
+        raise ValueError(f"unknown config key {key!r}; valid keys: {', '.join(_keys(cfg))}")
+    node[leaf] = _check_type(key, node[leaf], value) if leaf in node else value

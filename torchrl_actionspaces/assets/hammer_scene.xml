@@ -7,8 +7,9 @@
   - The nail: a slide joint along world z, range [-0.10, 0] m (depth), static
     friction 20 N (frictionloss) and damping 0.5 N s/m, 0.1 kg. Shaft r 7.5 mm,
     half-length 5 cm; head r 15 mm, half-height 5 mm; head top starts at z 1.605.
-    Friction and limit are made stiff: with MuJoCo's soft defaults the nail creeps
-    about 1 cm/s per newton below 20 N and overshoots its limit by 1-2 cm.
+    The solver impedance (solimp) of its friction and limit is set by HammerEnv
+    (stiff by default: with MuJoCo's soft defaults the nail creeps about 1 cm/s per
+    newton below 20 N and overshoots its limit by 1-2 cm).
   - Block and nail both hang off the world body, which the parent filter does not
     cover, so their contact is excluded explicitly.
 -->
@@ -21,8 +22,7 @@
     </body>
     <body name="nail" pos="0.65 0 1.595">
       <joint name="nail" type="slide" axis="0 0 1" range="-0.10 0" limited="true"
-             frictionloss="20" damping="0.5"
-             solimpfriction="0.9999 0.9999 0.001" solimplimit="0.999 0.999 0.001"/>
+             frictionloss="20" damping="0.5"/>
       <inertial pos="0 0 0" mass="0.1" diaginertia="1e-4 1e-4 1e-5"/>
       <geom name="nail_head" type="cylinder" size="0.015 0.005" pos="0 0 0.005" rgba="0.7 0.7 0.75 1"/>
       <geom name="nail_shaft" type="cylinder" size="0.0075 0.05" pos="0 0 -0.05" rgba="0.7 0.7 0.75 1"/>

@@ -17,6 +17,8 @@ r(state) (multiplied by the substep duration 0.01 s here) and the metric.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import mujoco
 import mujoco.batch
 import numpy as np
@@ -54,6 +56,13 @@ class ArmTaskEnv(EnvBase):
             depend on it. 1, the default, is the fastest but for the torque and joint PD
             controllers on an otherwise idle machine, and another process holding a core
             stalls every step of a multi-threaded env.
+        episode_substeps: 0.01 s substeps per episode; None: the task's (200 for peg
+            insertion and pushing, 300 for hammering; the released hammering ran 310).
+        torque_limit_nm: actuator limit (N m), one value or one per joint; None: the
+            robot's 320, 320, 176, 176, 110, 40, 40 (released: 300 on every joint).
+        robot_friction, tool_friction, scene_friction: sliding friction coefficient of
+            the arm's, the tool's and the scene's geoms; None keeps the model's (MuJoCo's
+            1.0 where the scene sets none). A contact uses the larger of its two geoms'.
     """
 
     scene: str
@@ -74,6 +83,11 @@ class ArmTaskEnv(EnvBase):
         physics_steps_per_substep: int = 1,
         unstable_speed_rad_s: float = 50.0,
         physics_threads: int = 1,
+        episode_substeps: int | None = None,
+        torque_limit_nm: float | Sequence[float] | None = None,
+        robot_friction: float | None = None,
+        tool_friction: float | None = None,
+        scene_friction: float | None = None,
     ) -> None:
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -88,11 +102,28 @@ class ArmTaskEnv(EnvBase):
             raise ValueError(
                 f"physics_threads must be a non-negative integer, got {physics_threads!r}"
             )
+        if episode_substeps is not None:
+            if not isinstance(episode_substeps, int) or episode_substeps < 1:
+                raise ValueError(
+                    f"episode_substeps must be a positive integer, got {episode_substeps!r}"
+                )
+            self.episode_substeps = episode_substeps
+        limit = TORQUE_LIMIT_NM if torque_limit_nm is None else torque_limit_nm
+        limit = np.broadcast_to(np.asarray(limit, dtype=np.float64), (NUM_JOINTS,)).copy()
+        if not (np.isfinite(limit).all() and (limit > 0).all()):
+            raise ValueError(f"torque_limit_nm must be positive and finite, got {torque_limit_nm}")
+        friction = {"robot": robot_friction, "tool": tool_friction, "scene": scene_friction}
+        for part, value in friction.items():
+            if value is not None and not value >= 0:
+                raise ValueError(f"{part}_friction must be non-negative, got {value}")
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.num_envs = num_envs
         self.physics_steps_per_substep = physics_steps_per_substep
         self.unstable_speed_rad_s = float(unstable_speed_rad_s)
         self.model = self._build_model(SUBSTEP_DT_S / physics_steps_per_substep)
+        self.torque_limit_nm = limit
+        self.model.actuator_ctrlrange[:NUM_JOINTS] = np.stack([-limit, limit], axis=1)
+        set_sliding_friction(self.model, friction)
         # persistent: each world keeps its MjData, whose positions and velocities are
         # computed at the new state after every step (the next step reuses them)
         self.batch = mujoco.batch.Batch(
@@ -108,7 +139,6 @@ class ArmTaskEnv(EnvBase):
         self._xmat = self.batch.bind("xmat")
         self._cvel = self.batch.bind("cvel")
         self._subtree_com = self.batch.bind("subtree_com")
-        self.torque_limit_nm = TORQUE_LIMIT_NM.copy()
         self._substep_count = np.zeros(num_envs, dtype=np.int64)
         self._reward_sum = np.zeros(num_envs)
         self._finished = np.zeros(num_envs, dtype=bool)
@@ -371,6 +401,18 @@ class ArmTaskEnv(EnvBase):
 
     def _set_seed(self, seed: int | None) -> None:
         self.rng = np.random.default_rng(seed)
+
+
+def set_sliding_friction(model: mujoco.MjModel, friction: dict[str, float | None]) -> None:
+    """Set the sliding friction of the geoms of each part ("robot": bodies link0-link7,
+    "tool": the tool body, "scene": the rest) whose value is not None."""
+    robot = {model.body(f"link{i}").id for i in range(NUM_JOINTS + 1)}
+    tool = model.body("tool").id
+    for geom in range(model.ngeom):
+        body = int(model.geom_bodyid[geom])
+        part = "robot" if body in robot else "tool" if body == tool else "scene"
+        if friction[part] is not None:
+            model.geom_friction[geom, 0] = friction[part]
 
 
 def check_finite(values: np.ndarray, what: str) -> None:

@@ -43,6 +43,7 @@ from torchrl_actionspaces.robot import (
 
 _STAGE_POS = int(mujoco.mjtStage.mjSTAGE_POS)
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
+INVERSE_DYNAMICS_FORMS = ("discrete", "continuous")
 
 
 @dataclass
@@ -90,6 +91,10 @@ class ControllerTransform(Transform):
         mass_scale: multiplies link and tool masses and inertias of the controller's
             own model (1.0: the simulated robot).
         substeps: 100 Hz substeps per policy action (10: a 10 Hz policy).
+        inverse_dynamics_form: how `inverse_dynamics` inverts the dynamics: "discrete"
+            (H + dt D) qdd + C + G + D qdot, exact for MuJoCo's Euler step with its
+            implicit joint damping D; or "continuous" H qdd + C + G + D qdot, the
+            released code's `mj_inverse` (it gives joint 7 about 27% of qdd).
     """
 
     def __init__(
@@ -100,6 +105,7 @@ class ControllerTransform(Transform):
         needs: frozenset[str],
         mass_scale: float = 1.0,
         substeps: int = 10,
+        inverse_dynamics_form: str = "discrete",
     ) -> None:
         super().__init__(in_keys_inv=["action"], out_keys_inv=["action"])
         self.action_dim = action_dim
@@ -111,6 +117,12 @@ class ControllerTransform(Transform):
         bound = np.broadcast_to(np.asarray(bound, dtype=np.float64), (self.action_dim,))
         if not (np.isfinite(bound).all() and (bound > 0).all()):
             raise ValueError(f"bound must be positive and finite, got {bound}")
+        if inverse_dynamics_form not in INVERSE_DYNAMICS_FORMS:
+            raise ValueError(
+                f"unknown inverse_dynamics_form {inverse_dynamics_form!r}; valid forms: "
+                f"{', '.join(INVERSE_DYNAMICS_FORMS)}"
+            )
+        self.inverse_dynamics_form = inverse_dynamics_form
         self.bound = bound.copy()
         self.mass_scale = float(mass_scale)
         self.substeps = substeps
@@ -172,7 +184,9 @@ class ControllerTransform(Transform):
         self.subtree_mass = subtree_mass(self.model)
         self.damping = self.model.dof_damping.copy()
         self.timestep_s = timestep_s
-        self._dt_damping = timestep_s * np.diag(self.damping)
+        # the implicit damping's share of the step, added to H by the discrete inverse
+        discrete = self.inverse_dynamics_form == "discrete"
+        self._dt_damping = timestep_s * np.diag(self.damping) if discrete else 0.0
         self.torque_limit_nm = TORQUE_LIMIT_NM.copy()
         self.on_bind()
 
@@ -217,7 +231,8 @@ class ControllerTransform(Transform):
 
     def inverse_dynamics(self, state: RobotState, qdd: np.ndarray) -> np.ndarray:
         """ID(qdd) = (H + dt D) qdd + C + G + D qdot: the torque that produces joint
-        acceleration qdd over the next Euler step, whose joint damping D is implicit."""
+        acceleration qdd over the next Euler step, whose joint damping D is implicit
+        (`inverse_dynamics_form="continuous"`: H qdd + C + G + D qdot, without dt D)."""
         H_discrete = state.H + self._dt_damping
         return (H_discrete @ qdd[..., None])[..., 0] + state.bias + self.damping * state.qdot
 
@@ -266,6 +281,7 @@ class ControllerTransform(Transform):
             timestep_s=base.model.opt.timestep,
             threads=1,
         )
+        self.torque_limit_nm = base.torque_limit_nm.copy()
         self._bound_env = base
 
     def _base_env(self) -> ArmTaskEnv:
@@ -336,13 +352,19 @@ class JointSetpointController(ControllerTransform):
         needs: frozenset[str],
         mass_scale: float,
         substeps: int,
+        inverse_dynamics_form: str = "discrete",
     ) -> None:
         dim = NUM_JOINTS * (2 if velocity_setpoints else 1)
         bound = np.asarray(bound, dtype=np.float64)
         if bound.shape == (NUM_JOINTS,) and velocity_setpoints:
             bound = np.tile(bound, 2)
         super().__init__(
-            action_dim=dim, bound=bound, needs=needs, mass_scale=mass_scale, substeps=substeps
+            action_dim=dim,
+            bound=bound,
+            needs=needs,
+            mass_scale=mass_scale,
+            substeps=substeps,
+            inverse_dynamics_form=inverse_dynamics_form,
         )
         self.scale_rad = float(scale_rad)
         self.velocity_setpoints = velocity_setpoints

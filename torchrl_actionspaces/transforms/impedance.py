@@ -45,6 +45,8 @@ class ImpedanceController(ControllerTransform):
         stiffness: K diagonal (s^-2), 6 numbers. damping: B diagonal (s^-1), default
             2 sqrt(K). null_damping_s: B_null (s^-1). pinv_damping: J+ damping.
         velocity_setpoints: the action also carries xd_des (12 numbers instead of 6).
+        inverse_dynamics_form: "discrete" (exact for the Euler step) or "continuous"
+            (H qdd + C + G + D qdot, the released code's mj_inverse).
     """
 
     def __init__(
@@ -61,6 +63,7 @@ class ImpedanceController(ControllerTransform):
         velocity_setpoints: bool = False,
         mass_scale: float = 1.0,
         substeps: int = 10,
+        inverse_dynamics_form: str = "discrete",
     ) -> None:
         super().__init__(
             action_dim=12 if velocity_setpoints else 6,
@@ -68,6 +71,7 @@ class ImpedanceController(ControllerTransform):
             needs=frozenset({"mass_matrix", "bias", "jacobian"}),
             mass_scale=mass_scale,
             substeps=substeps,
+            inverse_dynamics_form=inverse_dynamics_form,
         )
         if position_frame is not None and position_frame not in FRAMES:
             raise ValueError(f"position_frame must be one of {FRAMES}, got {position_frame!r}")

@@ -6,9 +6,9 @@
 
 ID inverts MuJoCo's Euler step, which treats the joint damping D implicitly, so the
 commanded acceleration is reached exactly and every joint follows the same decoupled
-second-order response (the continuous-time H qdd + C + G + D qdot gives joint 7 only 27%
-of it). Kp = 1.1 s^-2 and Kd = 2 sqrt(Kp) = 2.098 s^-1 (critical damping); s = 2.0 rad
-per unit action.
+second-order response. The continuous-time H qdd + C + G + D qdot, the released code's
+law (`inverse_dynamics_form="continuous"`), gives joint 7 only 27% of it. Kp = 1.1 s^-2
+and Kd = 2 sqrt(Kp) = 2.098 s^-1 (critical damping); s = 2.0 rad per unit action.
 """
 
 from __future__ import annotations
@@ -29,6 +29,8 @@ class InverseDynamicsController(JointSetpointController):
         kp: stiffness (s^-2). kd: damping (s^-1), default 2 sqrt(kp).
         velocity_setpoints: the action also carries qd_des = velocity_scale_rad_s a[7:].
         velocity_scale_rad_s: qd_des per unit action (rad/s); default scale_rad / 1 s.
+        inverse_dynamics_form: "discrete" (exact for the Euler step) or "continuous"
+            (the released code's mj_inverse; joint 7 then gets about 27% of qdd*).
     """
 
     def __init__(
@@ -42,6 +44,7 @@ class InverseDynamicsController(JointSetpointController):
         velocity_scale_rad_s: float | None = None,
         mass_scale: float = 1.0,
         substeps: int = 10,
+        inverse_dynamics_form: str = "discrete",
     ) -> None:
         super().__init__(
             scale_rad=scale_rad,
@@ -51,6 +54,7 @@ class InverseDynamicsController(JointSetpointController):
             needs=frozenset({"mass_matrix", "bias"}),
             mass_scale=mass_scale,
             substeps=substeps,
+            inverse_dynamics_form=inverse_dynamics_form,
         )
         if not kp > 0:
             raise ValueError(f"kp must be positive, got {kp}")

@@ -6,6 +6,10 @@
 Gains from the subtree masses m_s (kg): Kp = 0.27 m_s N m/rad (7.18, 5.63, 3.92, 2.97,
 2.03, 1.08, 0.59), Kd = min(dt Kp, 2 sqrt(m_s Kp)) N m s/rad with dt = 0.01 s (paper
 eq. 4). s = 0.4 rad per unit action. G(q) only where the task has gravity.
+
+The released code evaluated eq. 4 with the per-kilogram gain k = Kp / m_s = 0.27 in
+place of Kp (`kd_from="unscaled"`): Kd = min(dt Kp / m_s, 2 sqrt(Kp)) = 0.0027 N m s/rad
+on every joint, against 0.0027 m_s with the scaled Kp.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from torchrl_actionspaces.transforms.base import JointSetpointController, RobotS
 
 KP_PER_KG = 0.27
 KD_DT_S = 0.01
+KD_FROM = ("scaled", "unscaled")
 
 
 class JointPDController(JointSetpointController):
@@ -28,6 +33,8 @@ class JointPDController(JointSetpointController):
             0.2 x joint half-range).
         kp: stiffness per joint (N m/rad); default 0.27 m_s.
         kd: damping per joint (N m s/rad); default min(0.01 s Kp, 2 sqrt(m_s Kp)).
+        kd_from: the gain the default Kd is computed from: "scaled" Kp (the formula
+            above) or "unscaled" Kp / m_s (released: min(0.01 s Kp / m_s, 2 sqrt(Kp))).
         velocity_setpoints: the action also carries qd_des = velocity_scale_rad_s a[7:].
         velocity_scale_rad_s: qd_des per unit action (rad/s); default scale_rad / 1 s.
         gravity_compensation: add G(q) where the task has gravity.
@@ -40,6 +47,7 @@ class JointPDController(JointSetpointController):
         bound: float | np.ndarray | None = None,
         kp: np.ndarray | None = None,
         kd: np.ndarray | None = None,
+        kd_from: str = "scaled",
         velocity_setpoints: bool = False,
         velocity_scale_rad_s: float | None = None,
         gravity_compensation: bool = True,
@@ -55,6 +63,9 @@ class JointPDController(JointSetpointController):
             mass_scale=mass_scale,
             substeps=substeps,
         )
+        if kd_from not in KD_FROM:
+            raise ValueError(f"unknown kd_from {kd_from!r}; valid choices: {', '.join(KD_FROM)}")
+        self.kd_from = kd_from
         self.gravity_compensation = gravity_compensation
         self._kp = None if kp is None else np.broadcast_to(kp, (NUM_JOINTS,)).astype(float)
         self._kd = None if kd is None else np.broadcast_to(kd, (NUM_JOINTS,)).astype(float)
@@ -62,11 +73,9 @@ class JointPDController(JointSetpointController):
     def on_bind(self) -> None:
         m_s = self.subtree_mass
         self.kp = KP_PER_KG * m_s if self._kp is None else self._kp
-        self.kd = (
-            np.minimum(KD_DT_S * self.kp, 2 * np.sqrt(m_s * self.kp))
-            if self._kd is None
-            else self._kd
-        )
+        gain = self.kp if self.kd_from == "scaled" else self.kp / m_s
+        kd = np.minimum(KD_DT_S * gain, 2 * np.sqrt(m_s * gain))
+        self.kd = kd if self._kd is None else self._kd
 
     def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
         q_des, qd_des = setpoint

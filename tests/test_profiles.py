@@ -1,0 +1,368 @@
+"""The paper and released profiles (issue 12): what each resolves to, cell by cell, and
+the physics of the released settings."""
+
+import inspect
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+from plant import FreeSpacePlant
+
+from torchrl_actionspaces.config import load_config
+from torchrl_actionspaces.envs import TASKS, HammerEnv
+from torchrl_actionspaces.make import make_env, make_training_env
+from torchrl_actionspaces.profiles import DIFFERENCES, difference_values, profile_overrides
+from torchrl_actionspaces.robot import TORQUE_LIMIT_NM
+from torchrl_actionspaces.transforms import (
+    CONTROLLERS,
+    InverseDynamicsController,
+    JointPDController,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+RECIPES = ROOT / "recipes"
+CELLS = [(t, c, a) for t in TASKS for c in CONTROLLERS for a in ("ppo", "sac")]
+Q_NOMINAL = np.array([0.0, 0.6, 0.0, -1.5, 0.0, 0.8, 0.0])
+DT = 0.01
+
+
+def resolved(task, controller, algorithm, *extra):
+    overrides = [f"task={task}", f"controller={controller}", *extra]
+    return load_config(RECIPES / f"{algorithm}.yaml", overrides, algorithm=algorithm)
+
+
+def plain(task, controller, algorithm):
+    """The recipe's config without any profile resolution: today's defaults."""
+    overrides = [f"task={task}", f"controller={controller}"]
+    return load_config(RECIPES / f"{algorithm}.yaml", overrides)
+
+
+# --- what each profile resolves to ---------------------------------------------------
+@pytest.mark.parametrize(("task", "controller", "algorithm"), CELLS)
+def test_paper_profile_is_todays_defaults(task, controller, algorithm):
+    """profile=paper adds nothing, and every row's paper value is the default: the yaml's
+    for recipe keys, the env's or controller's keyword default for settings."""
+    assert resolved(task, controller, algorithm) == plain(task, controller, algorithm)
+    cfg = plain(task, controller, algorithm)
+    env_defaults = {
+        **_keyword_defaults(TASKS[task]),
+        **_keyword_defaults(CONTROLLERS[controller]),
+    }
+    for name in DIFFERENCES:
+        paper, _ = difference_values(name, task, controller, algorithm)
+        for key, value in paper.items():
+            section, _, leaf = key.rpartition(".")
+            default = env_defaults[leaf] if section else cfg[leaf]
+            assert _same(value, default), (name, key, value, default)
+
+
+def _keyword_defaults(cls: type) -> dict:
+    out = {}
+    for klass in reversed(cls.__mro__):
+        init = klass.__dict__.get("__init__")
+        if init is not None and klass.__module__.startswith("torchrl_actionspaces"):
+            for p in inspect.signature(init).parameters.values():
+                if p.kind is inspect.Parameter.KEYWORD_ONLY:
+                    out[p.name] = p.default
+    return out
+
+
+def _same(a, b) -> bool:
+    if a is None or b is None:
+        return a is b
+    if isinstance(a, str) or isinstance(b, str):
+        return a == b
+    return np.allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float), rtol=0, atol=0)
+
+
+# The released configuration per cell, written from ../shared/RELEASED.md sections 3-4
+# (independently of profiles.py).
+RELEASED_BUDGET = {
+    ("peg_insertion", "inverse_dynamics", "ppo"): 10_000_000,
+    ("peg_insertion", "impedance", "ppo"): 500_000,
+    ("hammer", "inverse_dynamics", "sac"): 500_000,
+    ("hammer", "impedance", "sac"): 500_000,
+    ("pushing", "torque", "sac"): 1_000_000,
+    ("pushing", "joint_pd", "sac"): 1_000_000,
+    ("pushing", "inverse_dynamics", "sac"): 1_000_000,
+    ("pushing", "impedance", "sac"): 1_000_000,
+}
+RELEASED_FRICTION = {  # robot, tool, scene-geom sliding friction
+    "hammer": (0.6, 0.6, 0.6),
+    "peg_insertion": (0.2, 0.3, 0.2),
+    "pushing": (0.6, 0.3, None),
+}
+
+
+@pytest.mark.parametrize(("task", "controller", "algorithm"), CELLS)
+def test_released_profile_resolves_to_the_released_configs(task, controller, algorithm):
+    """Recipe keys, env and controller settings of profile=released against the released
+    configs, and the env built from them: its episode, observation size, torque limits,
+    friction and the controller's gains."""
+    cfg = resolved(task, controller, algorithm, "profile=released")
+    default = plain(task, controller, algorithm)
+    assert cfg["lr"] == (1e-3 if algorithm == "ppo" else 3e-4)
+    expected_budget = RELEASED_BUDGET.get((task, controller, algorithm), default["total_frames"])
+    assert cfg["total_frames"] == expected_budget
+    if algorithm == "sac":
+        assert cfg["reward_scale"] == (10.0 if task == "pushing" else None)
+    for key in ("gamma", "num_envs", "frames_per_batch", "batch_size", "buffer_size"):
+        if key in default:
+            assert cfg[key] == default[key]
+
+    env = make_training_env(cfg, algorithm, num_envs=1)
+    base, ctrl = env.base_env, env.transform[0]
+    episode_substeps = {"hammer": 310, "peg_insertion": 200, "pushing": 200}[task]
+    assert base.episode_substeps == episode_substeps
+    assert env.observation_spec["observation"].shape[-1] == {"hammer": 16}.get(
+        task, base.observation_size
+    )
+    np.testing.assert_array_equal(base.torque_limit_nm, 300.0)
+    np.testing.assert_array_equal(base.model.actuator_ctrlrange[:7, 1], 300.0)
+    np.testing.assert_array_equal(ctrl.torque_limit_nm, 300.0)
+    robot, tool, scene = RELEASED_FRICTION[task]
+    friction = _part_friction(base.model)
+    assert friction["robot"] == {robot}
+    assert friction["tool"] == {tool}
+    if scene is not None:
+        assert friction["scene"] == {scene}
+    if controller in ("inverse_dynamics", "impedance"):
+        assert ctrl.inverse_dynamics_form == "continuous"
+    if controller == "joint_pd":
+        np.testing.assert_allclose(ctrl.kd, 0.0027, rtol=1e-12)
+    if task == "hammer":
+        assert base.nail_observation_scale == 10.0
+        nail = base.model.joint("nail")
+        np.testing.assert_allclose(base.model.jnt_solimp[nail.id, :3], [0.9, 0.95, 0.001])
+        np.testing.assert_allclose(base.model.dof_solimp[nail.dofadr[0], :3], [1.0, 0.9, 0.001])
+    if task == "peg_insertion":
+        assert base.hole_clearance_m == pytest.approx(0.00714)
+
+
+def _part_friction(model: mujoco.MjModel) -> dict[str, set[float]]:
+    robot = {model.body(f"link{i}").id for i in range(8)}
+    tool = model.body("tool").id
+    out = {"robot": set(), "tool": set(), "scene": set()}
+    for geom in range(model.ngeom):
+        body = int(model.geom_bodyid[geom])
+        part = "robot" if body in robot else "tool" if body == tool else "scene"
+        out[part].add(round(float(model.geom_friction[geom, 0]), 9))
+    return out
+
+
+def test_paper_profile_builds_todays_env():
+    """The paper profile's env: 30-step hammering, 28 numbers, the iiwa's torque limits,
+    MuJoCo's friction 1.0 on the tool, discrete inverse dynamics."""
+    env = make_training_env(resolved("hammer", "inverse_dynamics", "ppo"), "ppo", num_envs=1)
+    base, ctrl = env.base_env, env.transform[0]
+    assert base.episode_substeps == 300 and base.observation_size == 28
+    np.testing.assert_array_equal(base.torque_limit_nm, TORQUE_LIMIT_NM)
+    assert _part_friction(base.model)["tool"] == {1.0}
+    assert ctrl.inverse_dynamics_form == "discrete"
+
+
+def test_order_is_yaml_then_profile_then_explicit_overrides():
+    cfg = resolved("hammer", "joint_pd", "ppo", "profile=released", "lr=0.0005")
+    assert cfg["lr"] == 0.0005
+    assert cfg["controller_settings"]["kd_from"] == "unscaled"
+    cfg = resolved(
+        "hammer", "joint_pd", "ppo", "profile=released", "controller_settings.kd_from=scaled"
+    )
+    assert cfg["controller_settings"]["kd_from"] == "scaled"
+
+
+def test_single_rows_switch_against_either_profile():
+    """released=ppo_lr on paper changes only lr; paper=X on released undoes only X."""
+    paper = plain("hammer", "joint_pd", "ppo")
+    one = resolved("hammer", "joint_pd", "ppo", "released=ppo_lr")
+    assert one["lr"] == 1e-3
+    assert {k: v for k, v in one.items() if k not in ("lr", "released")} == {
+        k: v for k, v in paper.items() if k not in ("lr", "released")
+    }
+    two = resolved("hammer", "joint_pd", "ppo", "released=ppo_lr, hammer_episode")
+    assert two["env_settings"] == {"episode_substeps": 310}
+    all_but = resolved("hammer", "joint_pd", "ppo", "profile=released", "paper=hammer_observation")
+    assert all_but["env_settings"]["observation"] == "full"
+    assert all_but["env_settings"]["episode_substeps"] == 310
+
+
+def test_every_row_switches_something_in_some_cell():
+    """No row is empty everywhere, and its paper and released values differ."""
+    for name in DIFFERENCES:
+        changed = False
+        for cell in CELLS:
+            paper, released = difference_values(name, *cell)
+            assert paper.keys() == released.keys(), name
+            changed |= any(not _same(paper[k], released[k]) for k in paper)
+        assert changed, name
+
+
+def test_bad_profile_or_row_names_raise():
+    with pytest.raises(ValueError, match="valid profiles: paper, released"):
+        resolved("hammer", "torque", "ppo", "profile=sb2")
+    with pytest.raises(ValueError, match="valid differences: ppo_lr"):
+        resolved("hammer", "torque", "ppo", "released=learning_rate")
+    with pytest.raises(ValueError, match="in both"):
+        resolved("hammer", "torque", "ppo", "released=ppo_lr", "paper=ppo_lr")
+    with pytest.raises(ValueError, match="valid profiles"):
+        profile_overrides("papers", "hammer", "torque", "ppo")
+
+
+def test_readme_table_names_every_row():
+    """The README's paper-vs-released table has one row per difference, by name."""
+    readme = (ROOT / "README.md").read_text()
+    for name in DIFFERENCES:
+        assert f"`{name}`" in readme, name
+
+
+def test_run_config_records_the_resolved_values(tmp_path):
+    """A recipe run with profile=released writes the resolved settings to config.yaml."""
+    import importlib.util
+
+    import yaml
+
+    spec = importlib.util.spec_from_file_location("recipe_ppo", RECIPES / "ppo.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    module.main(
+        [
+            "task=hammer",
+            "controller=joint_pd",
+            "profile=released",
+            "total_frames=256",
+            "num_envs=4",
+            "frames_per_batch=256",
+            "progress=false",
+            "logger.backend=none",
+            f"output_dir={tmp_path}",
+        ]
+    )
+    saved = yaml.safe_load((tmp_path / "config.yaml").read_text())
+    assert saved["profile"] == "released" and saved["lr"] == 1e-3
+    assert saved["env_settings"]["episode_substeps"] == 310
+    assert saved["env_settings"]["observation"] == "state"
+    assert saved["controller_settings"]["kd_from"] == "unscaled"
+
+
+def test_sweep_passes_the_profile_to_every_run(tmp_path):
+    from torchrl_actionspaces.sweep import plan
+
+    specs = plan(tmp_path, ["hammer"], ["joint_pd"], ["ppo", "sac"], [0], {}, ["profile=released"])
+    assert all("profile=released" in spec.command(resume=None) for spec in specs)
+    with pytest.raises(ValueError, match="valid profiles"):
+        plan(tmp_path, ["hammer"], ["joint_pd"], ["ppo"], [0], {}, ["profile=sb2"])
+
+
+# --- physics of the released settings ---------------------------------------------------
+def test_released_inverse_dynamics_is_the_continuous_time_law():
+    """inverse_dynamics_form="continuous" is mj_inverse without the discrete-time flag
+    (H qdd + C + G + D qdot, the released controller) to 1e-9 N m; under MuJoCo's Euler
+    step, whose joint damping 0.5 is implicit, joint 7 then gets 27% (+-3%) of the
+    commanded acceleration, against 100% (to 1e-8) with the discrete form."""
+    rng = np.random.default_rng(0)
+    q, qdot = Q_NOMINAL + rng.uniform(-0.3, 0.3, 7), rng.uniform(-0.5, 0.5, 7)
+    qdd = np.zeros((1, 7))
+    qdd[0, 6] = 1.0
+    fractions = {}
+    for form in ("continuous", "discrete"):
+        ctrl = InverseDynamicsController(inverse_dynamics_form=form)
+        ctrl.bind("hammer", gravity=False, num_envs=1)
+        plant = FreeSpacePlant("hammer", False, q, qdot)
+        torque = ctrl.inverse_dynamics(ctrl.robot_state(plant.q, plant.qdot), qdd)
+        if form == "continuous":
+            data = mujoco.MjData(ctrl.model)
+            data.qpos[:], data.qvel[:], data.qacc[:] = q, qdot, qdd[0]
+            mujoco.mj_inverse(ctrl.model, data)
+            np.testing.assert_allclose(torque[0], data.qfrc_inverse, rtol=0, atol=1e-9)
+        before = plant.qdot[0]
+        plant.step(torque)
+        fractions[form] = ((plant.qdot[0] - before) / DT)[6]
+    assert fractions["continuous"] == pytest.approx(0.27, abs=0.03)
+    assert fractions["discrete"] == pytest.approx(1.0, abs=1e-8)
+
+
+def test_released_joint_pd_damping_is_unscaled():
+    """kd_from="unscaled": Kd = 0.0027 N m s/rad on every joint (kp 0.27, dt 0.01), so a
+    joint moving at 1 rad/s at its setpoint gets -0.0027 N m; the paper's Kd is 0.0027 m_s
+    (0.072 N m s/rad at joint 1). Kp is 0.27 m_s in both."""
+    m_s = _bound_pd("scaled").subtree_mass
+    for kd_from, expected in (("unscaled", np.full(7, 0.0027)), ("scaled", 0.0027 * m_s)):
+        ctrl = _bound_pd(kd_from)
+        np.testing.assert_allclose(ctrl.kp, 0.27 * m_s, rtol=1e-12)
+        np.testing.assert_allclose(ctrl.kd, expected, rtol=1e-12)
+        q, qdot = Q_NOMINAL[None], np.ones((1, 7))
+        setpoint = (q.copy(), np.zeros((1, 7)))
+        np.testing.assert_allclose(ctrl.torque(setpoint, q, qdot)[0], -expected, rtol=1e-12)
+    assert m_s[0] == pytest.approx(26.61, abs=0.01)
+
+
+def _bound_pd(kd_from: str) -> JointPDController:
+    ctrl = JointPDController(kd_from=kd_from, gravity_compensation=False)
+    ctrl.bind("hammer", gravity=False, num_envs=1)
+    return ctrl
+
+
+def test_released_hammer_episode_is_31_policy_steps():
+    """episode_substeps=310: done (truncated) after 31 policy steps, not before."""
+    env = make_env("hammer", "torque", episode_substeps=310, num_envs=2, seed=0)
+    rollout = env.rollout(40, policy=lambda td: td.set("action", torch.zeros(2, 7)))
+    assert rollout.shape[-1] == 31
+    done = rollout["next", "done"][..., 0]
+    assert not done[:, :30].any() and done[:, 30].all()
+    assert rollout["next", "truncated"][:, 30].all()
+
+
+def test_released_hammer_observation_is_joints_and_nail_scaled_by_10():
+    """observation="state", nail_observation_scale=10: 16 numbers, 10 [q, h, qdot, hdot]."""
+    env = HammerEnv(seed=0, observation="state", nail_observation_scale=10.0)
+    env.reset()
+    env.qpos[0, env._nail_qpos] = -0.03
+    env.qvel[0, env._nail_dof] = -0.2
+    env.forward()
+    obs = env._output(with_reward=False)["observation"][0].double().numpy()
+    assert obs.shape == (16,)
+    np.testing.assert_allclose(obs[:7], 10 * env.qpos[0, :7], rtol=1e-6)
+    assert obs[7] == pytest.approx(-0.3, rel=1e-6)
+    np.testing.assert_allclose(obs[8:15], 10 * env.qvel[0, :7], atol=1e-6)
+    assert obs[15] == pytest.approx(-2.0, rel=1e-6)
+
+
+def push_nail(env: HammerEnv, force_n: float, seconds: float) -> float:
+    """Press the nail down with `force_n` for `seconds`, arm idle; return depth (m)."""
+    env.reset()
+    env.batch.bind("qfrc_applied")[:, env._nail_dof] = -force_n
+    for _ in range(round(seconds / 0.01)):
+        env.substep(np.zeros((env.num_envs, 7)))
+    return float(-env.nail_height()[0])
+
+
+def test_released_nail_limit_is_soft_and_its_friction_holds():
+    """MuJoCo's default limit impedance (released) lets 100 N push the nail 12-13 cm deep
+    (measured 12.4), past its 10 cm travel; the stiff default holds it to 10 cm (+-0.5 mm). The
+    released friction impedance (1, .9, 0.001) holds below 20 N like the stiff one:
+    19 N for 1 s moves the nail less than 1 mm."""
+    released = HammerEnv(seed=0, nail_limit_solimp=(0.9, 0.95, 0.001))
+    assert 0.12 < push_nail(released, 100.0, 1.0) < 0.13
+    assert push_nail(HammerEnv(seed=0), 100.0, 1.0) == pytest.approx(0.10, abs=5e-4)
+    friction = HammerEnv(seed=0, nail_friction_solimp=(1.0, 0.9, 0.001))
+    assert push_nail(friction, 19.0, 1.0) < 1e-3
+    assert push_nail(friction, 40.0, 0.1) > 0.01
+
+
+def test_released_torque_limit_is_300_on_every_joint():
+    """torque_limit_nm=300: 100 N m on joint 6 is applied unclipped (the iiwa's limit is
+    40), and 400 N m is clipped to 300, by the env and the controller alike."""
+    env = make_env("hammer", "torque", torque_limit_nm=300.0, seed=0)
+    base, ctrl = env.base_env, env.transform
+    env.reset()
+    torque = np.zeros((1, 7))
+    torque[0, 5] = 100.0
+    base.substep(torque)
+    assert base.data(0).actuator_force[5] == pytest.approx(100.0)
+    torque[0, 5] = 400.0
+    base.substep(torque)
+    assert base.data(0).actuator_force[5] == pytest.approx(300.0)
+    ctrl._base_env()
+    np.testing.assert_array_equal(ctrl._clipped(np.full((1, 7), 1e3)), 300.0)

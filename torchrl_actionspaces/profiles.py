@@ -1,0 +1,302 @@
+"""Profiles: the paper's settings, the released code's, and every difference between them.
+
+`profile=paper` (the recipes' default) is this project's defaults, which follow the paper
+where it states a value and the released configuration where it is silent.
+`profile=released` reproduces the released experiment configuration (gym-kuka-mujoco at
+a01877d, its `examples/param_files/working*/` configs and the stable-baselines 2.5.0
+defaults they rely on) for each task x controller x algorithm cell, as far as it is
+known. Each difference is one row of `DIFFERENCES`: what differs, the paper's and the
+released value, where the released one comes from, and, for a cell, the recipe config
+overrides (dotted keys of recipes/*.yaml) that give each value. A row that does not
+apply to a cell gives none.
+
+In a recipe: yaml defaults < the profile's values < explicit key=value overrides, and
+the run's config.yaml records the resolved values. `released=` and `paper=` switch
+single rows (comma-separated names) against the profile, so one ablation row is
+
+    python recipes/ppo.py task=hammer controller=joint_pd profile=paper released=ppo_lr
+
+and "everything released but X" is `profile=released paper=X`.
+
+Where no released config exists (SAC on peg insertion; SAC on pushing with torque,
+inverse dynamics or impedance) `released` takes the nearest released analogue: the
+task's environment options from its released configs (they are shared by every
+controller of a task), the pushing SAC reward scale and budget of the one released
+pushing SAC config (joint PD), and the project's SAC budget on peg insertion (no
+released figure). `RELEASED_CONFIGS` lists the cells that have a config.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Any
+
+PROFILES = ("paper", "released")
+Overrides = dict[str, Any]
+Cell = tuple[str, str, str]  # task, controller, algorithm
+
+# Cells with a released config file: (task, controller, algorithm) -> its path under
+# examples/param_files/.
+RELEASED_CONFIGS = {
+    **{
+        (task, controller, "ppo"): f"working/{folder}/{prefix}{name}:PPO2.json"
+        for task, folder, name in (
+            ("peg_insertion", "peg_insertion", "PegInsertion"),
+            ("hammer", "hammer", "Hammer"),
+            ("pushing", "pushing", "Pushing"),
+        )
+        for controller, prefix in (
+            ("torque", "Torque"),
+            ("joint_pd", "PD"),
+            ("inverse_dynamics", "ID"),
+            ("impedance", "ImpedanceV2"),
+        )
+    },
+    **{
+        ("hammer", controller, "sac"): f"working_SAC/hammer/{prefix}Hammer:SAC.json"
+        for controller, prefix in (
+            ("torque", "Torque"),
+            ("joint_pd", "PD"),
+            ("inverse_dynamics", "ID"),
+            ("impedance", "ImpedanceV2"),
+        )
+    },
+    ("pushing", "joint_pd", "sac"): "working_SAC/pushing/PDPushing:SAC.json",
+}
+
+# Released environment budgets (total_timesteps) that differ from the recipes' defaults
+# (PPO 1M, SAC 250k).
+RELEASED_BUDGETS = {
+    ("peg_insertion", "inverse_dynamics", "ppo"): 10_000_000,
+    ("peg_insertion", "impedance", "ppo"): 500_000,
+    ("hammer", "inverse_dynamics", "sac"): 500_000,
+    ("hammer", "impedance", "sac"): 500_000,
+    **{("pushing", c, "sac"): 1_000_000 for c in ("torque", "joint_pd", "inverse_dynamics")},
+    ("pushing", "impedance", "sac"): 1_000_000,
+}
+DEFAULT_BUDGETS = {"ppo": 1_000_000, "sac": 250_000}
+
+# Sliding friction (robot, tool, scene geoms) of the released scenes; None keeps ours.
+RELEASED_FRICTION = {
+    "hammer": (0.6, 0.6, 0.6),  # the collision class of full_hammer_experiment_no_gravity
+    "peg_insertion": (0.2, 0.3, 0.2),  # the collision class; the peg tip geom 0.3
+    "pushing": (0.6, 0.3, None),  # robot class 0.6, peg tip 0.3; table and block 0.2 in both
+}
+RELEASED_CLEARANCE_M = 0.013865 - 0.006725  # hole 25's apothem minus the peg radius
+
+
+@dataclass(frozen=True)
+class Difference:
+    """One paper-vs-released difference: `values(cell)` gives the (paper, released)
+    config overrides for a cell, or None where the row does not apply."""
+
+    item: str
+    paper: str
+    released: str
+    source: str
+    values: Callable[[str, str, str], tuple[Overrides, Overrides] | None]
+
+
+def _both(key: str, paper: Any, released: Any) -> tuple[Overrides, Overrides]:
+    return {key: paper}, {key: released}
+
+
+def _ppo_lr(task: str, controller: str, algorithm: str):
+    return _both("lr", 2.5e-4, 1e-3) if algorithm == "ppo" else None
+
+
+def _budget(task: str, controller: str, algorithm: str):
+    released = RELEASED_BUDGETS.get((task, controller, algorithm))
+    if released is None:
+        return None
+    return _both("total_frames", DEFAULT_BUDGETS[algorithm], released)
+
+
+def _sac_reward_scale(task: str, controller: str, algorithm: str):
+    return _both("reward_scale", None, 10.0) if (task, algorithm) == ("pushing", "sac") else None
+
+
+def _torque_limit(task: str, controller: str, algorithm: str):
+    return _both("env_settings.torque_limit_nm", None, 300.0)
+
+
+def _contact_friction(task: str, controller: str, algorithm: str):
+    parts = ("robot_friction", "tool_friction", "scene_friction")
+    released = dict(zip(parts, RELEASED_FRICTION[task], strict=True))
+    released = {f"env_settings.{k}": v for k, v in released.items() if v is not None}
+    return dict.fromkeys(released), released
+
+
+def _inverse_dynamics_form(task: str, controller: str, algorithm: str):
+    if controller not in ("inverse_dynamics", "impedance"):
+        return None
+    return _both("controller_settings.inverse_dynamics_form", "discrete", "continuous")
+
+
+def _pd_damping(task: str, controller: str, algorithm: str):
+    if controller != "joint_pd":
+        return None
+    return _both("controller_settings.kd_from", "scaled", "unscaled")
+
+
+def _hammer(key: str, paper: Any, released: Any) -> Callable:
+    def values(task: str, controller: str, algorithm: str):
+        return _both(f"env_settings.{key}", paper, released) if task == "hammer" else None
+
+    return values
+
+
+def _peg(key: str, paper: Any, released: Any) -> Callable:
+    def values(task: str, controller: str, algorithm: str):
+        return _both(f"env_settings.{key}", paper, released) if task == "peg_insertion" else None
+
+    return values
+
+
+DIFFERENCES: dict[str, Difference] = {
+    "ppo_lr": Difference(
+        "PPO learning rate",
+        "2.5e-4",
+        "1e-3 (every PPO config)",
+        "working/*/*:PPO2.json actor_options.learning_rate",
+        _ppo_lr,
+    ),
+    "budget": Difference(
+        "environment steps per run, where the released budget differs",
+        "PPO 1M, SAC 250k",
+        "PPO peg insertion: inverse dynamics 10M, impedance 500k; SAC hammering: "
+        "inverse dynamics and impedance 500k; SAC pushing 1M (joint PD; the others by analogy)",
+        "learning_options.total_timesteps",
+        _budget,
+    ),
+    "sac_reward_scale": Difference(
+        "SAC reward scale on pushing",
+        "1",
+        "10 (joint PD; the others by analogy)",
+        "working_SAC/pushing/PDPushing:SAC.json env_options.reward_scale",
+        _sac_reward_scale,
+    ),
+    "torque_limit": Difference(
+        "actuator torque limits",
+        "320, 320, 176, 176, 110, 40, 40 N m (the iiwa 14's)",
+        "300 N m on every joint",
+        "assets/kuka/kuka_actuators.xml:2-8; kuka_env.py:93",
+        _torque_limit,
+    ),
+    "contact_friction": Difference(
+        "sliding friction of the robot, tool and scene geoms",
+        "MuJoCo's 1.0 (pushing table and block 0.2)",
+        "hammering 0.6 everywhere; peg insertion 0.2, peg tip 0.3; "
+        "pushing robot 0.6, peg tip 0.3, table and block 0.2",
+        "the scenes' collision default class; peg/peg_collision.xml:11",
+        _contact_friction,
+    ),
+    "inverse_dynamics_form": Difference(
+        "the inverse dynamics of the inverse-dynamics and impedance controllers",
+        "discrete-time (H + dt D) qdd + C + G + D qdot, exact under Euler",
+        "continuous-time mj_inverse H qdd + C + G + D qdot (joint 7 gets about 27%)",
+        "controllers/inverse_dynamics_controller.py:109-111, impedance_controller_v2.py",
+        _inverse_dynamics_form,
+    ),
+    "pd_damping": Difference(
+        "joint PD damping",
+        "Kd = min(dt Kp, 2 sqrt(m_s Kp)) = 0.0027 m_s N m s/rad",
+        "the same with the per-kg kp = 0.27: 0.0027 N m s/rad on every joint",
+        "controllers/pd_controller.py:9-10, 110",
+        _pd_damping,
+    ),
+    "hammer_episode": Difference(
+        "hammering episode",
+        "3 s = 300 substeps (30 steps)",
+        "31 steps: the float time 300 x 0.01 s is not > 3.0",
+        "kuka_env.py:107 with time_limit 3.0",
+        _hammer("episode_substeps", None, 310),
+    ),
+    "hammer_observation": Difference(
+        "hammering observation",
+        "28: 10 q, 10 qdot, nail h and hdot, face - nail top, face normal to down, face velocity",
+        "16: 10 [q, h, qdot, hdot]",
+        "hammer_env.py:65-86; kuka_env.py:133-150",
+        _hammer("observation", "full", "state"),
+    ),
+    "nail_observation_scale": Difference(
+        "scale of the nail's h and hdot in the hammering observation",
+        "1 (SI units)",
+        "10, like the joints (obs_scaling 0.1)",
+        "hammer_env.py:65-86",
+        _hammer("nail_observation_scale", 1.0, 10.0),
+    ),
+    "nail_friction_solimp": Difference(
+        "solver impedance of the nail's static friction (frictionloss 20 N)",
+        "0.9999 0.9999 0.001",
+        '"1 .9 0.001"',
+        "assets/hammer/nail_collision.xml:4",
+        _hammer("nail_friction_solimp", [0.9999, 0.9999, 0.001], [1.0, 0.9, 0.001]),
+    ),
+    "nail_limit_solimp": Difference(
+        "solver impedance of the nail's 10 cm joint limit",
+        "0.999 0.999 0.001",
+        "MuJoCo's default 0.9 0.95 0.001",
+        "assets/hammer/nail_collision.xml:4 (no solimplimit)",
+        _hammer("nail_limit_solimp", [0.999, 0.999, 0.001], [0.9, 0.95, 0.001]),
+    ),
+    "peg_clearance": Difference(
+        "peg insertion radial clearance",
+        "2 mm",
+        "7.14 mm (hole 25: apothem 13.865 mm, peg radius 6.725 mm)",
+        "hole_id 25; assets/hole/...id=025.xml; peg/peg_collision.xml:11",
+        _peg("hole_clearance_m", 0.002, round(RELEASED_CLEARANCE_M, 6)),
+    ),
+}
+
+
+def check_profile(profile: str, released: Iterable[str] = (), paper: Iterable[str] = ()) -> None:
+    """Raise ValueError for an unknown profile or difference name, or a name in both."""
+    if profile not in PROFILES:
+        raise ValueError(f"unknown profile {profile!r}; valid profiles: {', '.join(PROFILES)}")
+    released, paper = tuple(released), tuple(paper)
+    unknown = sorted(set(released + paper) - set(DIFFERENCES))
+    if unknown:
+        raise ValueError(
+            f"unknown difference(s) {unknown}; valid differences: {', '.join(DIFFERENCES)}"
+        )
+    both = sorted(set(released) & set(paper))
+    if both:
+        raise ValueError(f"difference(s) {both} are in both released= and paper=")
+
+
+def difference_values(
+    name: str, task: str, controller: str, algorithm: str
+) -> tuple[Overrides, Overrides]:
+    """(paper, released) config overrides of row `name` for a cell; empty where it does
+    not apply."""
+    check_profile("paper", released=(name,))
+    values = DIFFERENCES[name].values(task, controller, algorithm)
+    return ({}, {}) if values is None else values
+
+
+def profile_overrides(
+    profile: str,
+    task: str,
+    controller: str,
+    algorithm: str,
+    *,
+    released: Iterable[str] = (),
+    paper: Iterable[str] = (),
+) -> Overrides:
+    """Config overrides (dotted key -> value) of `profile` for a cell, with the rows in
+    `released` switched to their released values and those in `paper` to the paper's.
+
+    `paper` gives no overrides of its own: the recipes' defaults are its values.
+    """
+    released, paper = tuple(released), tuple(paper)
+    check_profile(profile, released, paper)
+    rows = DIFFERENCES if profile == "released" else {}
+    out: Overrides = {}
+    for name in [*rows, *released]:
+        if name not in paper:
+            out.update(difference_values(name, task, controller, algorithm)[1])
+    for name in paper:
+        out.update(difference_values(name, task, controller, algorithm)[0])
+    return out
