@@ -75,6 +75,11 @@ def _check_type(key: str, default: Any, value: Any) -> Any:
         return value
     if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
+    if isinstance(default, float) and isinstance(value, str):
+        try:  # YAML 1.1 reads 1e-3 (no dot) as a string
+            return float(value)
+        except ValueError:
+            pass
     if isinstance(default, int) and isinstance(value, float) and value.is_integer():
         return int(value)
     if not isinstance(value, type(default)) or isinstance(value, bool) != isinstance(default, bool):
