@@ -11,10 +11,13 @@ import torch
 from plant import FreeSpacePlant
 
 from torchrl_actionspaces.config import load_config
-from torchrl_actionspaces.envs import TASKS, HammerEnv
+from torchrl_actionspaces.envs import TASKS, HammerEnv, PegInsertionEnv, PushingEnv
+from torchrl_actionspaces.envs.peg_insertion import site_pose_ik
+from torchrl_actionspaces.envs.pushing import INITIAL_Q, PEG_DOWN
 from torchrl_actionspaces.make import make_env, make_training_env
 from torchrl_actionspaces.profiles import DIFFERENCES, difference_values, profile_overrides
-from torchrl_actionspaces.robot import TORQUE_LIMIT_NM
+from torchrl_actionspaces.robot import TORQUE_LIMIT_NM, robot_model
+from torchrl_actionspaces.rotations import mat_to_rotvec, rotvec_to_mat
 from torchrl_actionspaces.transforms import (
     CONTROLLERS,
     InverseDynamicsController,
@@ -116,9 +119,11 @@ def test_released_profile_resolves_to_the_released_configs(task, controller, alg
     base, ctrl = env.base_env, env.transform[0]
     episode_substeps = {"hammer": 310, "peg_insertion": 200, "pushing": 200}[task]
     assert base.episode_substeps == episode_substeps
-    assert env.observation_spec["observation"].shape[-1] == {"hammer": 16}.get(
-        task, base.observation_size
-    )
+    observation_size = {"hammer": 16, "pushing": 6, "peg_insertion": 29}[task]
+    if (task, controller) == ("peg_insertion", "impedance"):
+        observation_size = 15
+    assert env.observation_spec["observation"].shape[-1] == observation_size
+    assert env.reset()["observation"].shape[-1] == observation_size
     np.testing.assert_array_equal(base.torque_limit_nm, 300.0)
     np.testing.assert_array_equal(base.model.actuator_ctrlrange[:7, 1], 300.0)
     np.testing.assert_array_equal(ctrl.torque_limit_nm, 300.0)
@@ -139,6 +144,12 @@ def test_released_profile_resolves_to_the_released_configs(task, controller, alg
         np.testing.assert_allclose(base.model.dof_solimp[nail.dofadr[0], :3], [1.0, 0.9, 0.001])
     if task == "peg_insertion":
         assert base.hole_clearance_m == pytest.approx(0.00714)
+        assert base.observation_frame == "peg_tip"
+        assert base.hole_rotation == "random_axis"
+    if task == "pushing":
+        assert base.orientation_penalty == "rotation"
+        block = base.model.geom("block").id
+        np.testing.assert_allclose(base.model.geom_solimp[block, :3], [1.0, 0.9, 0.001])
 
 
 def _part_friction(model: mujoco.MjModel) -> dict[str, set[float]]:
@@ -366,3 +377,84 @@ def test_released_torque_limit_is_300_on_every_joint():
     assert base.data(0).actuator_force[5] == pytest.approx(300.0)
     ctrl._base_env()
     np.testing.assert_array_equal(ctrl._clipped(np.full((1, 7), 1e3)), 300.0)
+
+
+def test_released_peg_observation_is_in_the_peg_tip_frame_without_joints():
+    """observation_frame="peg_tip", observe_joints=False: 15 numbers, R_tip^T of the world
+    observation's position differences and velocities; the orientation error as in the
+    world observation. Same seed, same hole; a hand-set moving state."""
+    world = PegInsertionEnv(seed=3)
+    tip_frame = PegInsertionEnv(seed=3, observation_frame="peg_tip", observe_joints=False)
+    rng = np.random.default_rng(0)
+    q, qdot = None, rng.uniform(-0.3, 0.3, 7)
+    obs = {}
+    for name, env in (("world", world), ("tip", tip_frame)):
+        env.reset()
+        q = env.aligned_q[0] + [0.05, 0.0, -0.04, 0.0, 0.03, 0.06, 0.2] if q is None else q
+        env.qpos[0, :7], env.qvel[0, :7] = q, qdot
+        env.forward()
+        obs[name] = env._output(with_reward=False)["observation"][0].double().numpy()
+    np.testing.assert_array_equal(world.hole_pos, tip_frame.hole_pos)
+    assert obs["tip"].shape == (15,)
+    R = world.site_mat(world._tip)[0]
+    w = obs["world"]
+    np.testing.assert_allclose(obs["tip"][0:3], R.T @ w[14:17], atol=1e-6)
+    np.testing.assert_allclose(obs["tip"][3:6], w[17:20], atol=1e-6)
+    np.testing.assert_allclose(obs["tip"][6:9], R.T @ w[20:23], atol=1e-6)
+    np.testing.assert_allclose(obs["tip"][9:12], R.T @ w[23:26], atol=1e-6)
+    np.testing.assert_allclose(obs["tip"][12:15], R.T @ w[26:29], atol=1e-6)
+    assert np.linalg.norm(w[20:26]) > 0.1  # the velocities are not zero
+
+
+def test_released_hole_distribution_rotates_about_random_3d_axes():
+    """hole_rotation="random_axis": rotation angles up to 45 deg about axes with a vertical
+    part (the horizontal-axis default has none); the hole axis then tilts less, on
+    average, than under the default's uniform 0-45 deg tilt (its mean 22.5 deg): for
+    cos(tilt) = cos a + n_z^2 (1 - cos a), E[tilt] is about 18 deg."""
+    tilts, verticals, angles = {}, {}, {}
+    for rotation in ("horizontal_axis", "random_axis"):
+        env = PegInsertionEnv(seed=0, hole_rotation=rotation)
+        mats = np.stack([env.sample_hole_pose()[1] for _ in range(4000)])
+        rotvec = mat_to_rotvec(mats)
+        angles[rotation] = np.degrees(np.linalg.norm(rotvec, axis=1))
+        verticals[rotation] = np.abs(rotvec[:, 2]) / np.linalg.norm(rotvec, axis=1)
+        tilts[rotation] = np.degrees(np.arccos(np.clip(mats[:, 2, 2], -1, 1)))
+    assert angles["random_axis"].max() <= 45.0 + 1e-9 and angles["random_axis"].max() > 44.0
+    assert verticals["horizontal_axis"].max() < 1e-9
+    assert (verticals["random_axis"] > 0.5).mean() > 0.3
+    assert tilts["horizontal_axis"].mean() == pytest.approx(22.5, abs=1.0)
+    assert tilts["random_axis"].mean() == pytest.approx(18.0, abs=1.5)
+    env = PegInsertionEnv(num_envs=4, seed=0, hole_rotation="random_axis")
+    env.reset()  # the reachability filter and the IK start work with these poses
+    assert np.abs(env.hole_pos - [0.85, 0.0, 1.3]).max() <= 0.1
+
+
+def test_released_pushing_observation_is_the_tip_velocity_times_10():
+    env = PushingEnv(seed=0, observation="tip_velocity")
+    env.reset()
+    env.qvel[0, :7] = np.linspace(-0.3, 0.3, 7)
+    env.forward()
+    obs = env._output(with_reward=False)["observation"][0].double().numpy()
+    assert obs.shape == (6,)
+    np.testing.assert_allclose(obs, 10 * env.site_velocity(env._tip)[0], rtol=1e-6)
+    assert np.linalg.norm(obs) > 1.0
+
+
+def test_released_pushing_orientation_term_counts_the_turn_about_the_peg_axis():
+    """orientation_penalty="rotation": the peg straight down but turned 0.5 rad about its
+    axis costs 0.01 x 0.5^2 per second; the tilt term sees no error there. Both from the
+    reward of one substep with every other weight set to 0."""
+    rewards = {}
+    for penalty in ("tilt", "rotation"):
+        env = PushingEnv(seed=0, orientation_penalty=penalty, reward_weights=(0, 0, 0, 0.01))
+        env.reset()
+        model = robot_model("peg", gravity=False)
+        data = mujoco.MjData(model)
+        target = PEG_DOWN @ rotvec_to_mat(np.array([0.0, 0.0, 0.5]))
+        q = site_pose_ik(model, data, model.site("peg_tip").id, [0.6, 0.0, 1.3], target, INITIAL_Q)
+        assert q is not None
+        env.qpos[0, :7] = q
+        env.forward()
+        rewards[penalty] = env._substep_reward()[0]
+    assert rewards["tilt"] == pytest.approx(0.0, abs=1e-12)
+    assert rewards["rotation"] == pytest.approx(-0.01 * 0.5**2, rel=1e-6)

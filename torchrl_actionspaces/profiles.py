@@ -154,6 +154,19 @@ def _peg(key: str, paper: Any, released: Any) -> Callable:
     return values
 
 
+def _pushing(key: str, paper: Any, released: Any) -> Callable:
+    def values(task: str, controller: str, algorithm: str):
+        return _both(f"env_settings.{key}", paper, released) if task == "pushing" else None
+
+    return values
+
+
+def _peg_impedance_observation(task: str, controller: str, algorithm: str):
+    if (task, controller) != ("peg_insertion", "impedance"):
+        return None
+    return _both("env_settings.observe_joints", True, False)
+
+
 DIFFERENCES: dict[str, Difference] = {
     "ppo_lr": Difference(
         "PPO learning rate",
@@ -247,6 +260,51 @@ DIFFERENCES: dict[str, Difference] = {
         "7.14 mm (hole 25: apothem 13.865 mm, peg radius 6.725 mm)",
         "hole_id 25; assets/hole/...id=025.xml; peg/peg_collision.xml:11",
         _peg("hole_clearance_m", 0.002, round(RELEASED_CLEARANCE_M, 6)),
+    ),
+    "peg_observation_frame": Difference(
+        "frame of the peg insertion observation's positions and velocities",
+        "world",
+        "peg-tip frame (in_peg_frame; the orientation error stays in the world frame)",
+        "peg_insertion_env.py:143-197; working/peg_insertion/*.json in_peg_frame",
+        _peg("observation_frame", "world", "peg_tip"),
+    ),
+    "peg_impedance_observation": Difference(
+        "joints in the peg insertion observation with the impedance controller",
+        "29 numbers, the joints included, as with every controller",
+        "15: the joints dropped (observe_joints false)",
+        "working/peg_insertion/ImpedanceV2PegInsertion:PPO2.json:24",
+        _peg_impedance_observation,
+    ),
+    "peg_hole_distribution": Difference(
+        "peg insertion hole poses",
+        "tilt U[0, 45 deg] about a horizontal axis (mean 22.5 deg), position U +-0.1 m",
+        "a fixed list of 250 reachable poses drawn by rotating about the axis u / |u|, "
+        "u ~ U[-1, 1]^3, by U[-45, 45 deg] (list tilt mean 12.7 deg); "
+        "here that generator's distribution, drawn at each reset",
+        "utils/gen_random_reachable_holes.py, utils/randomize.py; "
+        "random_reachable_holes_small_randomness.npy (not readable here)",
+        _peg("hole_rotation", "horizontal_axis", "random_axis"),
+    ),
+    "pushing_observation": Difference(
+        "pushing observation",
+        "26: 10 q, 10 qdot, block pose relative to the peg tip, tip velocity",
+        "6: 10 x tip linear and angular velocity (a bug overwrote the rest)",
+        "pushing_env.py:172",
+        _pushing("observation", "full", "tip_velocity"),
+    ),
+    "pushing_orientation_penalty": Difference(
+        "pushing peg-orientation reward term, 0.01 angle^2",
+        "angle of the peg axis from straight down",
+        "angle of the whole tip rotation from straight down (about the peg axis too)",
+        "pushing_env.py:123-127",
+        _pushing("orientation_penalty", "tilt", "rotation"),
+    ),
+    "pushing_block_solimp": Difference(
+        "pushing block contact solver impedance",
+        "MuJoCo's default 0.9 0.95 0.001",
+        '"1 .9 0.001"',
+        "assets/pushing/block_collision.xml",
+        _pushing("block_solimp", None, [1.0, 0.9, 0.001]),
     ),
 }
 

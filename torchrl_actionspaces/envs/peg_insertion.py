@@ -11,24 +11,34 @@ the peg is aligned when its frame equals theirs.
 
 At every reset the hole base is drawn uniformly from a 0.2 m cube centred at
 (0.85, 0, 1.3) and its axis tilted from vertical by an angle uniform in [0, 45 deg]
-about a horizontal axis of uniform direction. A pose is drawn again when the arm cannot
-reach it (the released code kept a list of reachable holes): when the wrist centre would
-be less than 1 cm inside the arm's reach (the stretched-arm singularity) or the IK does
-not converge, for the start or for the peg at the bottom. The start is the
-damped-least-squares IK solution that puts the peg on the hole axis, aligned, tip 1 cm
-above the opening (`aligned_q`), plus uniform +-0.01 rad noise per joint, redrawn while
-anything is in contact (the hole is redrawn after 20 draws); zero velocity.
+about a horizontal axis of uniform direction (`hole_rotation="horizontal_axis"`), or,
+as the released generator drew its list of 250 holes (`"random_axis"`), rotated by an
+angle uniform in [-45, 45 deg] about the axis u / |u|, u uniform in [-1, 1]^3 (tilt
+mean 12.7 deg in the released list, against 22.5 deg about a horizontal axis). A pose
+is drawn again when the arm cannot reach it (the released code kept a list of reachable
+holes): when the wrist centre would be less than 1 cm inside the arm's reach (the
+stretched-arm singularity) or the IK does not converge, for the start or for the peg at
+the bottom. The start is the damped-least-squares IK solution that puts the peg on the
+hole axis, aligned, tip 1 cm above the opening (`aligned_q`), plus uniform +-0.01 rad
+noise per joint, redrawn while anything is in contact (the hole is redrawn after 20
+draws); zero velocity.
 
 Observation (29): 10 q (7), 10 qdot (7), hole_base - peg_tip (3), orientation error
 rotvec(R_hole R_peg^T) (3), peg tip linear and angular velocity (6), hole_top - peg_tip
-(3), all in the world frame (m, rad, m/s, rad/s).
-Reward per substep: r = -100 ||hole_base - peg_tip||^2 - 30 ||rotvec error||^2 (per
-second). Metric: 1.0 when ||hole_base - peg_tip|| < 1 cm, else 0.0.
+(3), all in the world frame (m, rad, m/s, rad/s). `observe_joints=False` drops the
+joint terms (15 numbers; the released impedance config); `observation_frame="peg_tip"`
+expresses the two position differences and the two velocities in the peg-tip frame
+(R_tip^T v; the orientation error stays in the world frame), as released.
+
+Reward per substep: r = -w1 ||hole_base - peg_tip||^2 - w2 ||rotvec error||^2 (per
+second), `reward_weights` (w1, w2) = (100, 30) as released (the paper's are unweighted).
+Metric: 1.0 when ||hole_base - peg_tip|| < 1 cm, else 0.0.
 """
 
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 
 import mujoco
 import numpy as np
@@ -56,6 +66,8 @@ NOMINAL_Q = np.array([0.0, 0.6681, 0.0, -1.1289, 0.0, 1.3446, 0.0])
 IK_JOINT_MARGIN_RAD = 2 * JOINT_NOISE_RAD
 MAX_NOISE_DRAWS = 20
 REACH_MARGIN_M = 0.01
+HOLE_ROTATIONS = ("horizontal_axis", "random_axis")
+OBSERVATION_FRAMES = ("world", "peg_tip")
 
 
 def hole_scene(clearance_m: float) -> ET.Element:
@@ -159,6 +171,11 @@ class PegInsertionEnv(ArmTaskEnv):
     Args:
         hole_clearance_m: radial clearance between the peg (r 6.725 mm) and the hole's
             facets (2 mm in the paper; the released code had about 7.1 mm).
+        hole_rotation: "horizontal_axis" or "random_axis" (the released generator's).
+        observe_joints: whether the observation starts with 10 q and 10 qdot.
+        observation_frame: "world" or "peg_tip" (released) for the positions and
+            velocities in the observation.
+        reward_weights: (w1, w2) of the position and orientation terms.
         num_envs, **kwargs: as `ArmTaskEnv`.
     """
 
@@ -175,11 +192,28 @@ class PegInsertionEnv(ArmTaskEnv):
         num_envs: int = 1,
         *,
         hole_clearance_m: float = 0.002,
+        hole_rotation: str = "horizontal_axis",
+        observe_joints: bool = True,
+        observation_frame: str = "world",
+        reward_weights: Sequence[float] = (100.0, 30.0),
         **kwargs,
     ) -> None:
         if not 0 < hole_clearance_m < HOLE_WALL_OUTER_RADIUS_M - PEG_RADIUS_M:
             raise ValueError(f"hole_clearance_m must be in (0, 0.043) m, got {hole_clearance_m}")
+        for name, value, valid in (
+            ("hole_rotation", hole_rotation, HOLE_ROTATIONS),
+            ("observation_frame", observation_frame, OBSERVATION_FRAMES),
+        ):
+            if value not in valid:
+                raise ValueError(f"unknown {name} {value!r}; valid: {', '.join(valid)}")
         self.hole_clearance_m = float(hole_clearance_m)
+        self.hole_rotation = hole_rotation
+        self.observe_joints = bool(observe_joints)
+        self.observation_frame = observation_frame
+        self.observation_size = 29 if self.observe_joints else 15
+        if len(reward_weights) != 2:
+            raise ValueError(f"reward_weights takes 2 numbers, got {reward_weights}")
+        self.reward_weights = tuple(float(w) for w in reward_weights)
         super().__init__(num_envs, **kwargs)
 
     def _build_model(self, timestep_s: float) -> mujoco.MjModel:
@@ -209,6 +243,10 @@ class PegInsertionEnv(ArmTaskEnv):
     def sample_hole_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Hole base position (m) and hole frame rotation matrix, drawn with self.rng."""
         pos = HOLE_CENTRE_M + self.rng.uniform(-1, 1, 3) * HOLE_POSITION_HALF_RANGE_M
+        if self.hole_rotation == "random_axis":
+            axis = self.rng.uniform(-1, 1, 3)
+            angle = self.rng.uniform(-HOLE_MAX_TILT_RAD, HOLE_MAX_TILT_RAD)
+            return pos, rotvec_to_mat(angle * axis / np.linalg.norm(axis))
         azimuth = self.rng.uniform(0.0, 2 * np.pi)
         tilt = self.rng.uniform(0.0, HOLE_MAX_TILT_RAD)
         mat = rotvec_to_mat(tilt * np.array([np.cos(azimuth), np.sin(azimuth), 0.0]))
@@ -254,21 +292,23 @@ class PegInsertionEnv(ArmTaskEnv):
 
     def _observation(self) -> np.ndarray:
         tip = self.site_pos(self._tip)
-        return np.concatenate(
-            [
-                self.joint_observation(),
-                self.site_pos(self._hole_base) - tip,
-                self._orientation_error(),
-                self.site_velocity(self._tip),
-                self.site_pos(self._hole_top) - tip,
-            ],
-            axis=1,
-        )
+        to_base = self.site_pos(self._hole_base) - tip
+        velocity = self.site_velocity(self._tip).reshape(self.num_envs, 2, 3)
+        to_top = self.site_pos(self._hole_top) - tip
+        if self.observation_frame == "peg_tip":  # v -> R_tip^T v
+            R = self.site_mat(self._tip)
+            to_base, to_top = (np.einsum("nji,nj->ni", R, v) for v in (to_base, to_top))
+            velocity = np.einsum("nji,nkj->nki", R, velocity)
+        terms = [to_base, self._orientation_error(), velocity.reshape(-1, 6), to_top]
+        if self.observe_joints:
+            terms.insert(0, self.joint_observation())
+        return np.concatenate(terms, axis=1)
 
     def _substep_reward(self) -> np.ndarray:
         distance = self.site_pos(self._hole_base) - self.site_pos(self._tip)
         rotation = self._orientation_error()
-        return -100.0 * np.sum(distance**2, axis=1) - 30.0 * np.sum(rotation**2, axis=1)
+        w1, w2 = self.reward_weights
+        return -w1 * np.sum(distance**2, axis=1) - w2 * np.sum(rotation**2, axis=1)
 
     def _metric(self) -> np.ndarray:
         distance = np.linalg.norm(self.site_pos(self._hole_base) - self.site_pos(self._tip), axis=1)

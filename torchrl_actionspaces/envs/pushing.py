@@ -6,36 +6,93 @@ peg tip near (0.83, -0.02, 1.18) beside the block, the block at rest on the tabl
 (0.7, 0, 1.2) (2 um sunk into the soft contact). Scene: `assets/pushing_scene.xml`
 (block 30 x 2 x 6 cm, 1 kg; target (0.7, 0.1, 1.2) at +45 deg yaw).
 
-Observation (26): 10 q (7), 10 qdot (7), block - peg_tip position (3) and orientation
-rotvec(R_block R_tip^T) (3), peg tip linear and angular velocity (6), world frame.
-Reward per substep (per second): r = -10 ||dp|| - ||dtheta|| - (z_tip - 1.18)^2
-- 0.01 alpha^2, with dp = p_block - p_target (m), dtheta = rotvec(R_target R_block^T)
-(rad) and alpha the angle (rad) of the peg axis from straight down.
+Observation, `observation="full"` (26): 10 q (7), 10 qdot (7), block - peg_tip position
+(3) and orientation rotvec(R_block R_tip^T) (3), peg tip linear and angular velocity
+(6), world frame. `observation="tip_velocity"` (6, released, where a bug overwrote the
+rest): 10 x the peg tip linear and angular velocity, world frame.
+Reward per substep (per second): r = -w1 ||dp|| - w2 ||dtheta|| - w3 (z_tip - 1.18)^2
+- w4 alpha^2, with dp = p_block - p_target (m), dtheta = rotvec(R_target R_block^T)
+(rad), `reward_weights` w = (10, 1, 1, 0.01) (released; the paper's are unweighted) and
+alpha the angle (rad) of the peg axis from straight down (`orientation_penalty="tilt"`)
+or, as released, of the whole peg-tip rotation from "peg straight down" (R_down =
+diag(1, -1, -1)), its turn about the peg axis included (`"rotation"`).
+`block_solimp`: the block's contact solver impedance (None: MuJoCo's 0.9 0.95 0.001;
+released "1 .9 0.001").
 Metric: 1 - ||p_block - p_target|| / ||p_block,0 - p_target||, 0 at the start and 1
 at the target (not clipped: moving the block away gives a negative score).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import mujoco
 import numpy as np
 
-from torchrl_actionspaces.envs.base import ArmTaskEnv
+from torchrl_actionspaces.envs.base import OBS_JOINT_SCALE, ArmTaskEnv
 from torchrl_actionspaces.robot import NUM_JOINTS
 from torchrl_actionspaces.rotations import relative_rotvec
 
 INITIAL_Q = np.array([-0.3964, 0.9037, 0.2983, -1.3277, 0.3214, 1.0627, -0.3716])
 TIP_HEIGHT_M = 1.18
+OBSERVATIONS = {"full": 26, "tip_velocity": 6}
+ORIENTATION_PENALTIES = ("tilt", "rotation")
+PEG_DOWN = np.diag([1.0, -1.0, -1.0])  # the tip frame of "peg straight down", quat (0, 1, 0, 0)
 
 
 class PushingEnv(ArmTaskEnv):
-    """Push a block to a target pose: base env taking joint torques for one substep."""
+    """Push a block to a target pose: base env taking joint torques for one substep.
+
+    Args:
+        observation: "full" (26 numbers) or "tip_velocity" (6, released).
+        reward_weights: (w1, w2, w3, w4) of the block position, block rotation, tip
+            height and peg orientation terms.
+        orientation_penalty: "tilt" (the peg axis from down) or "rotation" (released).
+        block_solimp: the block's contact solimp (d0, dwidth, width); None: MuJoCo's.
+        num_envs, **kwargs: as `ArmTaskEnv`.
+    """
 
     scene = "pushing"
     tool = "peg"
     gravity = True
     episode_substeps = 200
     observation_size = 26
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        observation: str = "full",
+        reward_weights: Sequence[float] = (10.0, 1.0, 1.0, 0.01),
+        orientation_penalty: str = "tilt",
+        block_solimp: Sequence[float] | None = None,
+        **kwargs,
+    ) -> None:
+        if observation not in OBSERVATIONS:
+            raise ValueError(
+                f"unknown observation {observation!r}; valid: {', '.join(OBSERVATIONS)}"
+            )
+        if orientation_penalty not in ORIENTATION_PENALTIES:
+            raise ValueError(
+                f"unknown orientation_penalty {orientation_penalty!r}; valid: "
+                f"{', '.join(ORIENTATION_PENALTIES)}"
+            )
+        if len(reward_weights) != 4:
+            raise ValueError(f"reward_weights takes 4 numbers, got {reward_weights}")
+        if block_solimp is not None and len(block_solimp) != 3:
+            raise ValueError(f"block_solimp takes (d0, dwidth, width), got {block_solimp}")
+        self.observation = observation
+        self.observation_size = OBSERVATIONS[observation]
+        self.reward_weights = tuple(float(w) for w in reward_weights)
+        self.orientation_penalty = orientation_penalty
+        self.block_solimp = block_solimp
+        super().__init__(num_envs, **kwargs)
+
+    def _build_model(self, timestep_s: float) -> mujoco.MjModel:
+        model = super()._build_model(timestep_s)
+        if self.block_solimp is not None:
+            model.geom_solimp[model.geom("block").id, :3] = self.block_solimp
+        return model
 
     def _setup(self) -> None:
         block = self.model.joint("block")
@@ -75,6 +132,8 @@ class PushingEnv(ArmTaskEnv):
         return self.body_mat(self._block)
 
     def _observation(self) -> np.ndarray:
+        if self.observation == "tip_velocity":
+            return OBS_JOINT_SCALE * self.site_velocity(self._tip)
         tip_mat = self.site_mat(self._tip)
         return np.concatenate(
             [
@@ -90,13 +149,18 @@ class PushingEnv(ArmTaskEnv):
         position_error = np.linalg.norm(self.block_pos() - self.target_pos, axis=1)
         rotation_error = np.linalg.norm(relative_rotvec(self.target_mat, self.block_mat()), axis=1)
         tip_height = self.site_pos(self._tip)[:, 2]
-        tip_axis = self.site_mat(self._tip)[:, :, 2]
-        tilt = np.arctan2(np.linalg.norm(tip_axis[:, :2], axis=1), -tip_axis[:, 2])
+        tip_mat = self.site_mat(self._tip)
+        if self.orientation_penalty == "tilt":
+            tip_axis = tip_mat[:, :, 2]
+            angle = np.arctan2(np.linalg.norm(tip_axis[:, :2], axis=1), -tip_axis[:, 2])
+        else:
+            angle = np.linalg.norm(relative_rotvec(tip_mat, PEG_DOWN), axis=1)
+        w1, w2, w3, w4 = self.reward_weights
         return (
-            -10.0 * position_error
-            - rotation_error
-            - (tip_height - TIP_HEIGHT_M) ** 2
-            - 0.01 * tilt**2
+            -w1 * position_error
+            - w2 * rotation_error
+            - w3 * (tip_height - TIP_HEIGHT_M) ** 2
+            - w4 * angle**2
         )
 
     def _metric(self) -> np.ndarray:
