@@ -1,14 +1,18 @@
-"""Training throughput: our PPO and SAC recipes against stable-baselines3, same machine.
+"""Training throughput: our PPO and SAC recipes with K agents (seeds) per process, against
+one single-seed process and stable-baselines3, on one core; and the whole machine.
 
     pip install -e ".[bench]"
-    python benchmarks/train_throughput.py [--task hammer] [--controller impedance]
+    python benchmarks/train_throughput.py [--task hammer] [--controller impedance] \
+        [--agents 1,2,5,10] [--machine]
 
-Both sides train on the same task and controller (stable-baselines3 through the
+Every side trains on the same task and controller (stable-baselines3 through the
 gymnasium interface, which runs the same env and controller code), with the paper's
-hyperparameters, one torch thread, in this process, alternating; prints the median
-environment steps per second over repeats and the ratio ours / stable-baselines3.
-stable-baselines3's SAC is the second version (twin target Q networks, no V network):
-the closest it has to the paper's first version.
+hyperparameters, one torch thread, in this process, alternating; prints the median over
+repeats of the environment steps per second summed over agents, and its ratio to our
+single-seed recipe and to stable-baselines3. stable-baselines3's SAC is the second
+version (twin target Q networks, no V network): the closest it has to the paper's
+first version. `--machine` runs 10 seeds on all cores as two 5-agent processes and as
+10 single-seed processes, and compares their total steps per second.
 """
 
 from __future__ import annotations
@@ -16,6 +20,8 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -31,9 +37,10 @@ import torchrl_actionspaces.gymnasium_envs as gym_envs
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 
 
-def ours(algorithm: str, task: str, controller: str, frames: int) -> float:
-    """Environment steps/s of recipes/<algorithm>.py over `frames` steps (setup excluded
-    by timing a run of half the frames and subtracting)."""
+def ours(algorithm: str, task: str, controller: str, frames: int, agents: int = 1) -> float:
+    """Environment steps/s summed over `agents` agents of recipes/<algorithm>.py over
+    `frames` steps per agent (setup excluded by timing a run of half the frames and
+    subtracting)."""
     spec = importlib.util.spec_from_file_location(algorithm, RECIPES / f"{algorithm}.py")
     recipe = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(recipe)
@@ -46,6 +53,7 @@ def ours(algorithm: str, task: str, controller: str, frames: int) -> float:
                     f"task={task}",
                     f"controller={controller}",
                     f"total_frames={n}",
+                    f"seeds=0-{agents - 1}",
                     f"output_dir={out}",
                     "logger.backend=none",
                     "progress=false",
@@ -53,7 +61,39 @@ def ours(algorithm: str, task: str, controller: str, frames: int) -> float:
             )
             return time.perf_counter() - start
 
-    return (frames - frames // 2) / (wall(frames) - wall(frames // 2))
+    return agents * (frames - frames // 2) / (wall(frames) - wall(frames // 2))
+
+
+def machine(algorithm: str, task: str, controller: str, frames: int) -> tuple[float, float]:
+    """Total environment steps/s of 10 seeds on all cores: two 5-agent processes at once,
+    then 10 single-seed processes at once (each `frames` steps per seed, start-up
+    included)."""
+
+    def total(groups: list[str]) -> float:
+        with tempfile.TemporaryDirectory() as out:
+            start = time.perf_counter()
+            procs = [
+                subprocess.Popen(
+                    [
+                        sys.executable,
+                        str(RECIPES / f"{algorithm}.py"),
+                        f"task={task}",
+                        f"controller={controller}",
+                        f"total_frames={frames}",
+                        f"seeds={seeds}",
+                        f"output_dir={out}/{i}",
+                        "logger.backend=none",
+                        "progress=false",
+                    ],
+                    stdout=subprocess.DEVNULL,
+                )
+                for i, seeds in enumerate(groups)
+            ]
+            for proc in procs:
+                proc.wait()
+            return 10 * frames / (time.perf_counter() - start)
+
+    return total(["0-4", "5-9"]), total([str(seed) for seed in range(10)])
 
 
 def sb3(algorithm: str, task: str, controller: str, frames: int) -> float:
@@ -111,23 +151,43 @@ def main() -> None:
     parser.add_argument("--controller", default="impedance")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--algorithms", default="ppo,sac", help="comma-separated: ppo, sac")
+    parser.add_argument("--agents", default="1,2,5,10", help="agents per process to time")
     parser.add_argument("--ppo-frames", type=int, default=16384)
     parser.add_argument("--sac-frames", type=int, default=3000)
+    parser.add_argument("--machine", action="store_true", help="also time 10 seeds on all cores")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    print(f"{args.task} x {args.controller}; medians of {args.repeats}; env steps/s")
-    print("| algorithm | ours | stable-baselines3 | ours / sb3 |")
-    print("|---|---|---|---|")
+    counts = [int(k) for k in args.agents.split(",")]
+    print(f"{args.task} x {args.controller}; medians of {args.repeats}; env steps/s summed")
+    print("| algorithm | agents | ours | ours / single-seed | stable-baselines3 | ours / sb3 |")
+    print("|---|---|---|---|---|---|")
     budgets = {"ppo": args.ppo_frames, "sac": args.sac_frames}
     for algorithm in args.algorithms.split(","):
         frames = budgets[algorithm]
-        a, b = [], []
+        timed: dict[int, list[float]] = {k: [] for k in {1, *counts}}
+        baseline = []
         for _ in range(args.repeats):
-            a.append(ours(algorithm, args.task, args.controller, frames))
-            b.append(sb3(algorithm, args.task, args.controller, frames))
+            for k in timed:
+                timed[k].append(ours(algorithm, args.task, args.controller, frames, k))
+            baseline.append(sb3(algorithm, args.task, args.controller, frames))
             torch.set_num_threads(1)
-        mine, theirs = statistics.median(a), statistics.median(b)
-        print(f"| {algorithm} | {mine:,.0f} | {theirs:,.0f} | {mine / theirs:.2f} |", flush=True)
+        single, theirs = statistics.median(timed[1]), statistics.median(baseline)
+        for k in counts:
+            mine = statistics.median(timed[k])
+            print(
+                f"| {algorithm} | {k} | {mine:,.0f} | {mine / single:.2f} | {theirs:,.0f} | "
+                f"{mine / theirs:.2f} |",
+                flush=True,
+            )
+    if args.machine:
+        print("\n| algorithm | 2 processes x 5 agents | 10 single-seed processes | ratio |")
+        print("|---|---|---|---|")
+        for algorithm in args.algorithms.split(","):
+            grouped, single = machine(algorithm, args.task, args.controller, budgets[algorithm])
+            print(
+                f"| {algorithm} | {grouped:,.0f} | {single:,.0f} | {grouped / single:.2f} |",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -35,7 +35,7 @@ LOSS_TERMS = ("loss_objective", "loss_entropy", "loss_critic")
 def main(argv: list[str]) -> list[dict]:
     """Train one agent per seed; return each seed's summary."""
     # --- settings ---------------------------------------------------------------------
-    cfg = load_config(Path(__file__).with_suffix(".yaml"), argv)
+    cfg = load_config(Path(__file__).with_suffix(".yaml"), argv, algorithm="ppo")
     for key in ("frames_per_batch", "num_envs", "epochs", "num_minibatches"):
         if cfg[key] <= 0:
             raise ValueError(f"{key} must be positive, got {cfg[key]}")

@@ -38,7 +38,7 @@ LOSS_TERMS = ("loss_actor", "loss_qvalue", "loss_value", "loss_alpha")
 def main(argv: list[str]) -> list[dict]:
     """Train one agent per seed; return each seed's summary."""
     # --- settings ---------------------------------------------------------------------
-    cfg = load_config(Path(__file__).with_suffix(".yaml"), argv)
+    cfg = load_config(Path(__file__).with_suffix(".yaml"), argv, algorithm="sac")
     for key in ("frames_per_batch", "num_envs", "batch_size", "buffer_size"):
         if cfg[key] <= 0:
             raise ValueError(f"{key} must be positive, got {cfg[key]}")

@@ -224,12 +224,16 @@ def plan(
     per_algorithm = split_overrides(overrides, algorithms)
     specs = []
     for algorithm in algorithms:
-        cfg = load_config(RECIPES / f"{algorithm}.yaml", per_algorithm[algorithm])
-        total = cfg["total_frames"] if frames.get(algorithm) is None else frames[algorithm]
-        if total <= 0:
-            raise ValueError(f"total frames must be positive, got {total}")
         for task in tasks:
             for controller in controllers:
+                cfg = load_config(  # the cell's config: its profile's budget, for one
+                    RECIPES / f"{algorithm}.yaml",
+                    [*per_algorithm[algorithm], f"task={task}", f"controller={controller}"],
+                    algorithm=algorithm,
+                )
+                total = cfg["total_frames"] if frames.get(algorithm) is None else frames[algorithm]
+                if total <= 0:
+                    raise ValueError(f"total frames must be positive, got {total}")
                 cell = RunSpec(
                     algorithm, task, controller, (), root.resolve(), total, per_algorithm[algorithm]
                 )

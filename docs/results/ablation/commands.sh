@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# The ablation of issue 12: hammering (and peg insertion with impedance), starting from
+# profile=paper and switching one difference at a time to its released value, then all of
+# profile=released. Two seeds per setting, trained side by side in one process per cell;
+# each seed stops once it reaches the criterion (stop_at_criterion=true).
+#
+#   ROOT=/work/runs/ablation bash docs/results/ablation/commands.sh
+#
+# Idempotent (the sweep skips complete seeds), so it resumes after an interruption.
+# Settings were fixed before any run, ranked by what the code reading suggests.
+set -euo pipefail
+ROOT=${ROOT:-runs/ablation}
+PY=${PY:-python}
+sweep() { nice -n 5 "$PY" -m torchrl_actionspaces.sweep --jobs 1 --seeds 0,1 "$@" stop_at_criterion=true logger.backend=csv; }
+
+# PPO, hammering, 1M steps: the four controllers
+ppo() { sweep --root "$ROOT/$1" --tasks hammer --algorithms ppo --total-frames 1000000 "${@:2}"; }
+# SAC, hammering, 150k steps: impedance, joint PD, torque
+sac() { sweep --root "$ROOT/$1" --tasks hammer --algorithms sac --total-frames 150000 \
+    --controllers impedance,joint_pd,torque "${@:2}"; }
+# PPO, peg insertion with impedance, 1M steps: the clearance and the learning rate
+peg() { sweep --root "$ROOT/$1" --tasks peg_insertion --algorithms ppo --controllers impedance \
+    --total-frames 1000000 "${@:2}"; }
+
+# in order of what the code reading suggests matters most
+ppo paper                                              # the paper profile
+ppo ppo_lr released=ppo_lr                             # learning rate 1e-3
+ppo released profile=released                          # everything released
+sac sac_paper
+sac sac_released profile=released
+peg peg_paper
+peg peg_clearance_lr released=peg_clearance,ppo_lr
+peg peg_clearance released=peg_clearance
+peg peg_lr released=ppo_lr
+ppo pd_damping --controllers joint_pd released=pd_damping                   # Kd unscaled
+ppo inverse_dynamics_form --controllers inverse_dynamics released=inverse_dynamics_form
+ppo released_but_lr profile=released paper=ppo_lr      # everything released but the rate
+ppo hammer_observation released=hammer_observation,nail_observation_scale  # 16 numbers
+sac sac_hammer_observation released=hammer_observation,nail_observation_scale
