@@ -7,6 +7,11 @@ from pathlib import Path
 
 import pytest
 import torch
+from tensordict import TensorDict
+
+from torchrl_actionspaces.analysis import find_runs, make_table
+from torchrl_actionspaces.config import load_config
+from torchrl_actionspaces.runs import AgentRuns
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 SMALL = {
@@ -117,3 +122,68 @@ def test_bad_config_is_rejected_before_any_work(tmp_path):
     with pytest.raises(ValueError, match="seeds must look like"):
         run("ppo", tmp_path, "seeds=zero")
     assert not list(tmp_path.glob("**/summary.json"))
+
+
+def test_stop_at_criterion_ends_each_seed_where_it_reached_it(tmp_path):
+    """With stop_at_criterion, a seed stops in the batch in which its rolling score first
+    reaches the criterion: its summary says complete, stopped at the criterion, with
+    fewer frames than the budget, and the analysis counts it as a complete run. Here a
+    criterion of 0 is reached by both seeds once 8 episodes have finished."""
+    summaries = recipe("ppo").main(
+        [
+            *SMALL["ppo"],
+            f"output_dir={tmp_path}",
+            "seeds=3,4",
+            "total_frames=100000",
+            "stop_at_criterion=true",
+            "criterion=0.0",
+            "window=8",
+        ]
+    )
+    for summary in summaries:
+        assert summary["complete"] and summary["stop_reason"] == "criterion"
+        assert summary["frames"] == 1024 < summary["total_frames"]  # the first batch
+        assert summary["steps_to_criterion"] == 2 * 4 * 30  # 8 episodes of 4 envs x 30
+    runs, _ = find_runs([tmp_path])
+    assert sorted(r.seed for r in runs) == [3, 4] and all(r.complete for r in runs)
+    assert make_table(runs).notes == []
+
+
+def test_agent_runs_stops_one_agent_and_goes_on_with_the_other(tmp_path):
+    """AgentRuns on hand-made batches: agent 0 finishes episodes of score 1, agent 1 of
+    score 0; with criterion 0.5 only agent 0 is reported, finished and written, and agent 1
+    keeps being tracked until the budget."""
+    cfg = load_config(
+        RECIPES / "ppo.yaml",
+        [
+            f"output_dir={tmp_path}",
+            "stop_at_criterion=true",
+            "window=2",
+            "criterion=0.5",
+            "total_frames=60",
+            "logger.backend=none",
+            "progress=false",
+        ],
+    )
+    runs = AgentRuns(cfg, "ppo", [0, 1])
+
+    def batch():  # 2 agents x 1 env, 30 steps, episode ends at the last step
+        done = torch.zeros(2, 30, 1, dtype=torch.bool)
+        done[:, -1] = True
+        metric = torch.tensor([1.0, 0.0]).reshape(2, 1, 1).expand(2, 30, 1).clone()
+        return TensorDict(
+            {"next": {"done": done, "metric": metric, "unstable": torch.zeros_like(done)}},
+            [2, 30],
+        )
+
+    assert runs.record_batch(batch(), fps=1.0) == []  # one episode each: no full window
+    assert runs.record_batch(batch(), fps=1.0) == [0]
+    runs.finish([0], reason="criterion")
+    assert runs.active == [1] and runs.done  # 60 frames: the budget is spent
+    runs.finish()
+    first, second = (
+        json.loads((tmp_path / f"seed{k}" / "summary.json").read_text()) for k in (0, 1)
+    )
+    assert first["stop_reason"] == "criterion" and first["steps_to_criterion"] == 60
+    assert second["stop_reason"] == "budget" and second["steps_to_criterion"] is None
+    assert second["final_rolling_metric"] == 0.0

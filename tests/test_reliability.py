@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
-from test_recipes import RECIPES, SMALL, read_episodes, run
+from test_recipes import RECIPES, SMALL, read_episodes, recipe, run
 
 from torchrl_actionspaces import make_env
 from torchrl_actionspaces.envs.hammer import INITIAL_Q
@@ -190,3 +190,27 @@ def test_env_rollouts_are_reproducible_per_seed():
 
     np.testing.assert_array_equal(holes(3), holes(3))
     assert not np.array_equal(holes(3), holes(4))
+
+
+def test_several_seeds_reproducible_and_each_seed_its_own(tmp_path):
+    """seeds=0,1 twice gives identical episodes and parameters for each seed; each seed's
+    first batch (before any update) is exactly its single-seed run's, and the two seeds
+    differ from each other."""
+    frames = 1024
+    for out in ("a", "b"):
+        recipe("ppo").main(
+            [*SMALL["ppo"], f"output_dir={tmp_path / out}", "seeds=0,1", f"total_frames={frames}"]
+        )
+    run("ppo", tmp_path / "single", "seed=1", f"total_frames={frames}")
+
+    def result(out: str, seed: int):
+        seed_dir = tmp_path / out / f"seed{seed}"
+        path = seed_dir / "checkpoints" / f"ckpt_{frames:012d}.pt"
+        return read_episodes(seed_dir), torch.load(path, weights_only=False)["agents"]
+
+    for seed in (0, 1):
+        (ep_a, params_a), (ep_b, params_b) = result("a", seed), result("b", seed)
+        assert ep_a == ep_b and len(ep_a) == 4 * (frames // 4 // 30)  # 4 envs per seed
+        assert all(torch.equal(v, params_b[k]) for k, v in params_a.items())
+    assert result("a", 1)[0] == result("single", 1)[0]  # one batch: no update yet
+    assert result("a", 0)[0] != result("a", 1)[0]
