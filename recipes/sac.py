@@ -95,22 +95,24 @@ def main(argv: list[str]) -> list[dict]:
         fps = batch.numel() / num_agents / (time.monotonic() - tic)
         reached = run.record_batch(batch, fps)
         # per step and env of its block, one transition per agent: [K, ...] tensors
-        for t in range(batch.shape[-1]):
-            step = batch[..., t].reshape(num_agents, -1)
-            for j in range(step.shape[1]):
-                row = step[:, j]
-                finished = row["next", "done" if cfg["timeout_terminal"] else "terminated"]
-                transition = {
-                    "observation": row["observation"],
-                    "action": row["action_unit"],
-                    "reward": row["next", "reward"].reshape(-1) * reward_scale,
-                    "terminated": finished.reshape(-1).float(),
-                    "next_observation": row["next", "observation"],
-                }
-                stable = ~row["next", "unstable"].reshape(-1)
-                for value in transition.values():
-                    stable &= torch.isfinite(value).reshape(num_agents, -1).all(-1)
-                buffer.extend(transition, stable)
+        finished = batch["next", "done" if cfg["timeout_terminal"] else "terminated"]
+        columns = {
+            "observation": batch["observation"],
+            "action": batch["action_unit"],
+            "reward": batch["next", "reward"] * reward_scale,
+            "terminated": finished.float(),
+            "next_observation": batch["next", "observation"],
+        }
+        columns = {k: v.reshape(num_agents, -1, *v.shape[2:]) for k, v in columns.items()}
+        unstable = batch["next", "unstable"].reshape(num_agents, -1)
+        for i in range(unstable.shape[1]):  # env-major within each agent's block: (env, t)
+            transition = {k: v[:, i].reshape(num_agents, -1) for k, v in columns.items()}
+            transition["reward"] = transition["reward"].squeeze(-1)
+            transition["terminated"] = transition["terminated"].squeeze(-1)
+            stable = ~unstable[:, i]
+            for value in transition.values():
+                stable &= torch.isfinite(value).reshape(num_agents, -1).all(-1)
+            buffer.extend(transition, stable)
         if run.frames >= cfg["learning_starts"]:
             for _ in range(cfg["frames_per_batch"] * cfg["utd_ratio"]):
                 sample = buffer.sample(cfg["batch_size"], generators)

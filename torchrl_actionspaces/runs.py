@@ -267,9 +267,10 @@ class AgentRuns:
         """Track the finished episodes of each active agent's rows of `batch` (agent-major,
         [K n, T]), advance the frame count, log, update the bar. Returns the agents that
         reached the criterion in this batch when `stop_at_criterion` is set."""
-        per_agent = batch.reshape(self.num_agents, -1, *batch.shape[1:])
         reached = []
+        steps = batch.numel() // self.num_agents
         if batch["next", "done"].any():
+            per_agent = batch.reshape(self.num_agents, -1, *batch.shape[1:])
             for k in self.active:
                 tracker = self.trackers[k]
                 finished = tracker.update(per_agent[k], self.frames)
@@ -282,10 +283,10 @@ class AgentRuns:
                     }
                     if tracker.rolling is not None:
                         scalars["rolling_score"] = tracker.rolling
-                    self.log(scalars, k, step=self.frames + per_agent[k].numel())
+                    self.log(scalars, k, step=self.frames + steps)
                 if self.cfg["stop_at_criterion"] and tracker.steps_to_criterion is not None:
                     reached.append(k)
-        self.frames += per_agent[0].numel()
+        self.frames += steps
         bar = self.progress()
         bar.n = self.frames
         scores = " ".join(
