@@ -11,10 +11,13 @@
     about 1 cm/s per newton below 20 N and overshoots its limit by 1-2 cm.
   - Block and nail both hang off the world body, which the parent filter does not
     cover, so their contact is excluded explicitly.
+  - Camera `hammer` (for rendering): from the side (+y), the arm's swing and the nail.
 -->
 <mujoco model="hammer_scene">
   <worldbody>
     <geom name="floor" type="plane" size="3 3 0.1" rgba="0.8 0.8 0.8 1"/>
+    <light name="key" pos="0.6 0.8 3" dir="-0.1 -0.25 -1" diffuse="0.6 0.6 0.6"/>
+    <camera name="hammer" pos="0.42 1.45 1.65" xyaxes="-1 0 0 0 -0.137 0.991" fovy="45"/>
     <geom name="robot_table" type="box" size="0.5 0.5 0.5" pos="0.2 0 0.5" rgba="0.5 0.4 0.3 1"/>
     <body name="nail_block" pos="0.65 0 1.395">
       <geom name="nail_block" type="box" size="0.1 0.1 0.1" rgba="0.55 0.45 0.3 1"/>

@@ -9,11 +9,16 @@
     underside touches the table top.
   - The target: a visual-only box site of the block's size at (0.7, 0.1, 1.2), rotated
     +45 deg in yaw (quat (cos 22.5 deg, 0, 0, sin 22.5 deg)).
+  - Camera `pushing` (for rendering): from above the table's far corner, arm, block
+    and target.
   Units: m, kg.
 -->
 <mujoco model="pushing_scene">
   <worldbody>
     <geom name="floor" type="plane" size="3 3 0.1" rgba="0.8 0.8 0.8 1"/>
+    <light name="key" pos="0.6 0.8 3" dir="-0.1 -0.25 -1" diffuse="0.6 0.6 0.6"/>
+    <camera name="pushing" pos="1.7 1.0 1.95" xyaxes="-0.671 0.742 0 -0.354 -0.321 0.879"
+            fovy="45"/>
     <geom name="robot_table" type="box" size="0.5 0.5 0.5" pos="0.2 0 0.5" rgba="0.5 0.4 0.3 1"/>
     <geom name="pushing_table" type="box" size="0.4 0.4 0.01" pos="0.7 0 1.16"
           friction="0.2 0.005 0.0001" rgba="0.6 0.5 0.4 1"/>

@@ -10,6 +10,9 @@ Besides the TorchRL `_step`, the env has a raw-array API (`substep`, `qpos`, `qv
 controller transforms use to run the substeps of a policy step without a TensorDict per
 substep; the reward of all substeps since the last output is summed into the next one.
 
+`render` draws a world offscreen from a camera of the scene; each task scene has one
+named after it (`hammer`, ...) that frames the arm and the task objects.
+
 A task subclass provides the scene (`scene`, `tool`, `gravity`), the episode length in
 substeps, the start state (`_initial_state`), the observation, the per-substep reward
 r(state) (multiplied by the substep duration 0.01 s here) and the metric.
@@ -25,6 +28,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from torchrl_actionspaces.render import SceneRenderer
 from torchrl_actionspaces.robot import NUM_JOINTS, TORQUE_LIMIT_NM, scene_model
 from torchrl_actionspaces.rotations import cross
 
@@ -247,6 +251,25 @@ class ArmTaskEnv(EnvBase):
         """A copy of world `index` as an MjData (state and the fields of its last step),
         to inspect or render; writing to it does not change the world."""
         return self.batch.get_data(index)
+
+    def render(
+        self, index: int = 0, *, camera: str | None = None, width: int = 480, height: int = 360
+    ) -> np.ndarray:
+        """World `index` seen from `camera` (default: the task's camera, named after its
+        scene), as uint8 RGB pixels (height, width, 3). Needs offscreen OpenGL (EGL or
+        OSMesa, see `torchrl_actionspaces.render`); training does not."""
+        if not 0 <= index < self.num_envs:
+            raise ValueError(f"index must be in [0, {self.num_envs}), got {index}")
+        if self.__dict__.get("_scene_renderer") is None:
+            self.__dict__["_scene_renderer"] = SceneRenderer(self.model)
+        renderer = self.__dict__["_scene_renderer"]
+        return renderer(self.data(index), self.scene if camera is None else camera, height, width)
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        renderer = self.__dict__.pop("_scene_renderer", None)
+        if renderer is not None:
+            renderer.close()
+        super().close(raise_if_closed=raise_if_closed)
 
     def joint_observation(self) -> np.ndarray:
         """10 q and 10 qdot of the arm (original code's scaling), (num_envs, 14)."""

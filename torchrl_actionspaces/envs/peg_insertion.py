@@ -67,6 +67,18 @@ def hole_scene(clearance_m: float) -> ET.Element:
     world = ET.SubElement(root, "worldbody")
     ET.SubElement(world, "geom", name="floor", type="plane", size="3 3 0.1", rgba="0.8 0.8 0.8 1")
     ET.SubElement(
+        world, "light", name="key", pos="0.6 0.8 3", dir="-0.1 -0.25 -1", diffuse="0.6 0.6 0.6"
+    )
+    # for rendering: the arm and the whole region the hole is drawn from
+    ET.SubElement(
+        world,
+        "camera",
+        name="peg_insertion",
+        pos="1.1 1.6 1.75",
+        xyaxes="-0.954 0.298 0 -0.077 -0.247 0.966",
+        fovy="45",
+    )
+    ET.SubElement(
         world,
         "geom",
         name="robot_table",
