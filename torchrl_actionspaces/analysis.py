@@ -156,20 +156,33 @@ def find_runs(paths: list[Path]) -> tuple[list[RunResult], list[str]]:
 
 
 # --- the table ---------------------------------------------------------------------------
+def bootstrap_interval(
+    values: np.ndarray,
+    statistic=np.median,
+    *,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = 0,
+    level: float = 0.95,
+) -> tuple[float, float]:
+    """Percentile-bootstrap interval of `statistic` (np.median, np.mean: a reduction
+    taking `axis`) of `values` (which may hold +inf): the (1-level)/2 and (1+level)/2
+    quantiles of the statistic of `resamples` resamples with replacement, as order
+    statistics (lower and higher), so +inf stays exact."""
+    values = np.asarray(values, dtype=np.float64)
+    rng = np.random.default_rng(seed)
+    stats = statistic(values[rng.integers(0, len(values), (resamples, len(values)))], axis=1)
+    tail = (1 - level) / 2
+    return (
+        float(np.quantile(stats, tail, method="lower")),
+        float(np.quantile(stats, 1 - tail, method="higher")),
+    )
+
+
 def bootstrap_median_interval(
     values: np.ndarray, *, resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0, level: float = 0.95
 ) -> tuple[float, float]:
-    """Percentile-bootstrap interval of the median of `values` (which may hold +inf):
-    the (1-level)/2 and (1+level)/2 quantiles of the medians of `resamples` resamples
-    with replacement, as order statistics (lower and higher), so +inf stays exact."""
-    values = np.asarray(values, dtype=np.float64)
-    rng = np.random.default_rng(seed)
-    medians = np.median(values[rng.integers(0, len(values), (resamples, len(values)))], axis=1)
-    tail = (1 - level) / 2
-    return (
-        float(np.quantile(medians, tail, method="lower")),
-        float(np.quantile(medians, 1 - tail, method="higher")),
-    )
+    """Percentile-bootstrap interval of the median of `values` (see bootstrap_interval)."""
+    return bootstrap_interval(values, np.median, resamples=resamples, seed=seed, level=level)
 
 
 @dataclass

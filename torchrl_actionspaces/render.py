@@ -41,6 +41,7 @@ _PROBE = (
     "r.close()\n"
 )
 _PROBE_TIMEOUT_S = 120
+SHADOW_SIZE = 1024  # pixels per side of the shadow map
 _open_renderers: weakref.WeakSet = weakref.WeakSet()
 
 
@@ -106,11 +107,14 @@ class SceneRenderer:
     """Renders states of one MjModel from its named cameras, as uint8 (height, width, 3).
 
     Holds its own copy of the model (offscreen buffer enlarged to the largest image
-    asked for) and one mujoco.Renderer per image size, closed by `close` or at exit.
+    asked for, shadow map at most SHADOW_SIZE) and one mujoco.Renderer per image size,
+    closed by `close` or at exit.
     """
 
     def __init__(self, model: mujoco.MjModel) -> None:
         self.model = copy.copy(model)
+        # MuJoCo's default 4096 x 4096 shadow map costs about 4x per frame in software GL
+        self.model.vis.quality.shadowsize = min(self.model.vis.quality.shadowsize, SHADOW_SIZE)
         self.cameras = tuple(self.model.camera(i).name for i in range(self.model.ncam))
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
 
