@@ -20,6 +20,7 @@ from torchrl_actionspaces.algorithms.ppo import GaussianPolicy, PaperPPOLoss, ma
 from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.make import make_collector, make_training_env
 from torchrl_actionspaces.runs import Run, seed_everything, stable_transitions
+from torchrl_actionspaces.video import TrainingVideo
 
 
 def main(argv: list[str]) -> dict:
@@ -62,6 +63,7 @@ def main(argv: list[str]) -> dict:
         GaussianPolicy(actor),  # the actor's draws, without the distribution objects
         cfg["total_frames"] - run.frames,
     )
+    video = TrainingVideo(cfg, "ppo", run.dir, run.logger, run.frames)
     run.install_signal_handlers()
     run.progress()
     tic = time.monotonic()
@@ -81,6 +83,7 @@ def main(argv: list[str]) -> dict:
                 torch.nn.utils.clip_grad_norm_(loss.parameters(), cfg["max_grad_norm"])
                 optim.step()
         collector.update_policy_weights_()
+        video.maybe_record(run.frames, actor, env)
         run.log({k: v.item() for k, v in losses.items() if v.numel() == 1})
         if run.checkpoint_due() or run.stop_requested or run.frames >= cfg["total_frames"]:
             run.save_checkpoint(components)
@@ -88,6 +91,7 @@ def main(argv: list[str]) -> dict:
             break
         tic = time.monotonic()
     collector.shutdown()
+    video.close()
     return run.finish()
 
 

@@ -30,6 +30,7 @@ criterion: 0.8             # success criterion on the rolling score
 checkpoint_interval: 50000 # environment steps between checkpoints
 num_collectors: 0          # 0: collect in this process; k: k worker processes
 torch_threads: 1           # intra-op threads; small networks run fastest on one
+video_interval: 0          # environment steps between videos in videos/step<N>.mp4 (0: off)
 progress: true
 logger:
   backend: csv             # csv | wandb (offline) | none

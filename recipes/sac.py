@@ -26,6 +26,7 @@ from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.defaults import default_reward_scale
 from torchrl_actionspaces.make import make_collector, make_training_env
 from torchrl_actionspaces.runs import Run, seed_everything, stable_transitions
+from torchrl_actionspaces.video import TrainingVideo
 
 
 def main(argv: list[str]) -> dict:
@@ -87,6 +88,7 @@ def main(argv: list[str]) -> dict:
             }
         ),
     )
+    video = TrainingVideo(cfg, "sac", run.dir, run.logger, run.frames)
     run.install_signal_handlers()
     run.progress()
     tic = time.monotonic()
@@ -110,6 +112,7 @@ def main(argv: list[str]) -> dict:
                 target_update.step()
             if cfg["num_collectors"]:  # in-process, the collector's policy is the actor
                 collector.update_policy_weights_()
+        video.maybe_record(run.frames, actor, env)
         last = run.stop_requested or run.frames >= cfg["total_frames"]
         if losses is not None and (run.frames % cfg["log_interval"] < batch.numel() or last):
             run.log({k: v.item() for k, v in losses.items() if v.numel() == 1})
@@ -119,6 +122,7 @@ def main(argv: list[str]) -> dict:
             break
         tic = time.monotonic()
     collector.shutdown()
+    video.close()
     return run.finish()
 
 

@@ -31,6 +31,7 @@ checkpoint_interval: 25000 # environment steps between checkpoints (replay buffe
 num_collectors: 0          # 0: collect in this process; k: k worker processes
 torch_threads: 1           # intra-op threads; small networks run fastest on one
 log_interval: 1000          # environment steps between loss logs
+video_interval: 0          # environment steps between videos in videos/step<N>.mp4 (0: off)
 progress: true
 logger:
   backend: csv             # csv | wandb (offline) | none
