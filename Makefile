@@ -10,7 +10,7 @@ $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
 	# The CPU wheel of torch on this machine's disk; a newer torch would be a CUDA build.
 	$(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -e ".[dev]"
+	$(PY) -m pip install --quiet -e ".[dev,render]"
 	touch $(STAMP)
 
 # The comparison, small: PPO on hammering with each of the four controllers, one seed,
