@@ -81,7 +81,7 @@ def test_training_works_without_gl_and_rendering_names_the_library():
         "from torchrl_actionspaces import make_env\n"
         "from torchrl_actionspaces.render import RenderingUnavailableError\n"
         "env = make_env('hammer', 'torque')\n"
-        "assert env.rollout(3).shape[-1] == 3\n"
+        "assert env.rollout(3, break_when_any_done=False).shape[-1] == 3\n"
         "try:\n"
         "    env.render(0)\n"
         "except RenderingUnavailableError as error:\n"

@@ -6,9 +6,9 @@ first backend that can make a context is chosen the first time something is rend
 `egl` (a GPU, or Mesa's software EGL), then `osmesa` (software). Each is tried in a
 short subprocess, since a failed attempt leaves PyOpenGL bound to that backend in this
 process. The choice is written to `MUJOCO_GL` and `PYOPENGL_PLATFORM`, so processes
-started from this one inherit it. Training never imports any of this, so it runs on a
-machine without GL. Only rendering fails there, with a `RenderingUnavailableError`
-that names the missing system library.
+started from this one inherit it. Importing this module needs no GL, so training
+runs on a machine without it. Only rendering fails there, with a
+`RenderingUnavailableError` that names the missing system library.
 """
 
 from __future__ import annotations
