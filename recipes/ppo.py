@@ -28,6 +28,7 @@ from torchrl_actionspaces.algorithms.ppo import (
 from torchrl_actionspaces.config import config_seeds, load_config
 from torchrl_actionspaces.make import make_collector, make_training_env
 from torchrl_actionspaces.runs import AgentRuns, EnvState, seed_everything
+from torchrl_actionspaces.video import TrainingVideo
 
 LOSS_TERMS = ("loss_objective", "loss_entropy", "loss_critic")
 
@@ -75,6 +76,7 @@ def main(argv: list[str]) -> list[dict]:
         num_agents=len(seeds),
     )
     num_agents = len(seeds)
+    video = TrainingVideo(cfg, "ppo", run, agents, env)  # every video_interval steps
     run.install_signal_handlers()
     run.progress()
     tic = time.monotonic()
@@ -129,6 +131,7 @@ def main(argv: list[str]) -> list[dict]:
                 clip_grad_norm_per_agent(list(agents.parameters()), cfg["max_grad_norm"])
                 optim.step()
         run.log({key: value.detach() for key, value in losses.items()})
+        video.maybe_record(run.frames)
         if reached:  # these agents stop here: their last checkpoint and summary
             run.save_checkpoint(components, agents=reached)
             run.finish(reached, reason="criterion")
@@ -138,6 +141,7 @@ def main(argv: list[str]) -> list[dict]:
             break
         tic = time.monotonic()
     collector.shutdown()
+    video.close()
     run.finish()
     return run.summaries
 

@@ -31,6 +31,7 @@ from torchrl_actionspaces.config import config_seeds, load_config
 from torchrl_actionspaces.defaults import default_reward_scale
 from torchrl_actionspaces.make import make_collector, make_training_env
 from torchrl_actionspaces.runs import AgentRuns, EnvState, seed_everything
+from torchrl_actionspaces.video import TrainingVideo
 
 LOSS_TERMS = ("loss_actor", "loss_qvalue", "loss_value", "loss_alpha")
 
@@ -86,6 +87,7 @@ def main(argv: list[str]) -> list[dict]:
         # in-process: no trajectory ids, and no copy of each batch (used before the next)
         **({} if cfg["num_collectors"] else {"track_traj_ids": False, "return_same_td": True}),
     )
+    video = TrainingVideo(cfg, "sac", run, agents, env)  # every video_interval steps
     run.install_signal_handlers()
     run.progress()
     policy.warmup = run.frames < cfg["learning_starts"]  # uniform random actions until then
@@ -127,6 +129,7 @@ def main(argv: list[str]) -> list[dict]:
             run.frames % cfg["log_interval"] < cfg["frames_per_batch"] or last
         ):
             run.log({key: value.detach() for key, value in losses.items()})
+        video.maybe_record(run.frames)
         if reached:  # these agents stop here: their last checkpoint and summary
             run.save_checkpoint(components, agents=reached)
             run.finish(reached, reason="criterion")
@@ -137,6 +140,7 @@ def main(argv: list[str]) -> list[dict]:
         policy.warmup = run.frames < cfg["learning_starts"]
         tic = time.monotonic()
     collector.shutdown()
+    video.close()
     run.finish()
     return run.summaries
 

@@ -1,0 +1,142 @@
+"""A trained policy as a function of the raw observation, and loading it from a run.
+
+`load_policies(run_dir)` is the only code that reads checkpoints for evaluation and
+videos. It rebuilds each agent from its run's `config.yaml` and the newest readable
+checkpoint. Every returned `Policy` maps the env's raw "observation" [n, obs] to an
+action [n, A] in the controller's units. A run trained with `obs_norm` applies its
+checkpointed normalisation first, frozen.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+import yaml
+from tensordict import TensorDict
+from torchrl.envs import Transform, TransformedEnv
+
+from torchrl_actionspaces.algorithms.ensemble import agent_slice, stack_agents
+from torchrl_actionspaces.algorithms.ppo import PPOAgents, make_ppo_actor_critic
+from torchrl_actionspaces.algorithms.sac import SACAgents, make_sac_networks, squashed_sample
+from torchrl_actionspaces.defaults import ALGORITHMS
+from torchrl_actionspaces.make import make_training_env
+
+
+def single_agent(algorithm: str, env: TransformedEnv, hidden: int) -> PPOAgents | SACAgents:
+    """A one-agent stacked module of `algorithm`'s networks for `env` (to load into)."""
+    obs_size = env.observation_spec["observation"].shape[-1]
+    if algorithm == "ppo":
+        actor, critic = make_ppo_actor_critic(obs_size, env.action_spec, hidden)
+        return PPOAgents([actor], [critic])
+    return SACAgents([make_sac_networks(obs_size, env.action_spec.shape[-1], hidden)], 1.0)
+
+
+class Policy:
+    """observation [n, obs] -> action [n, A] of one trained agent: a draw of its policy
+    (PPO: Gaussian, SAC: squashed Gaussian, from torch's global generator), or with
+    `deterministic` its mean (SAC: the squashed mean), in the controller's units.
+
+    Args:
+        algorithm: "ppo" or "sac".
+        agents: a one-agent PPOAgents or SACAgents (its parameters are used, not copied).
+        env: the env it acts in (the action bound; its observation normalisation, if any,
+            is copied and applied frozen).
+    """
+
+    def __init__(self, algorithm: str, agents: PPOAgents | SACAgents, env: TransformedEnv):
+        if algorithm not in ALGORITHMS:
+            raise ValueError(f"unknown algorithm {algorithm!r}; valid: {', '.join(ALGORITHMS)}")
+        if agents.num_agents != 1:
+            raise ValueError(f"a Policy is one agent's, got {agents.num_agents}")
+        self.algorithm, self.agents = algorithm, agents
+        space = env.action_spec.space
+        self.mid, self.half = (space.high + space.low) / 2, (space.high - space.low) / 2
+        norms = [t for t in env.transform if hasattr(t, "frozen_copy")]
+        self.normalizer: Transform | None = norms[-1].frozen_copy() if norms else None
+
+    @classmethod
+    def of_agent(
+        cls, algorithm: str, agents: PPOAgents | SACAgents, k: int, env: TransformedEnv, hidden: int
+    ) -> Policy:
+        """A copy of agent k of the stacked `agents`, as it is now."""
+        single = single_agent(algorithm, env, hidden)
+        state = {name: agent_slice(value, k) for name, value in agents.state_dict().items()}
+        single.load_state_dict(stack_agents([state], single.state_dict()))
+        return cls(algorithm, single, env)
+
+    def __call__(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        if self.normalizer is not None:
+            data = TensorDict({"observation": observation}, batch_size=observation.shape[:1])
+            observation = self.normalizer._step(data, data).get("observation")
+        obs = observation.unsqueeze(0)
+        with torch.no_grad():
+            if self.algorithm == "ppo":
+                loc, scale = self.agents.distribution(obs)
+                action = loc if deterministic else loc + torch.randn_like(loc) * scale
+                return action[0]
+            mu, log_std = self.agents.policy_params(obs)
+            unit = (
+                torch.tanh(mu)
+                if deterministic
+                else squashed_sample(mu, log_std, torch.randn_like(mu))[0]
+            )
+            return (self.mid + self.half * unit)[0]
+
+
+@dataclass
+class LoadedPolicy:
+    """One trained agent of a run directory."""
+
+    seed: int
+    cfg: dict[str, Any]  # the run's config.yaml, "algorithm" included
+    algorithm: str
+    policy: Policy
+    frames: int  # environment steps it was trained for
+    run_dir: Path  # where its config.yaml (and eval.json) live
+
+
+def newest_checkpoint(checkpoint_dir: Path) -> dict[str, Any]:
+    """The newest readable `ckpt_*.pt` (unreadable ones are skipped with a warning)."""
+    for path in sorted(checkpoint_dir.glob("ckpt_*.pt"), reverse=True):
+        try:
+            return torch.load(path, weights_only=False)
+        except Exception as error:  # a truncated or corrupt file: try the previous one
+            warnings.warn(
+                f"checkpoint {path} is unreadable ({error}); trying an older one", stacklevel=2
+            )
+    raise FileNotFoundError(f"no readable checkpoint in {checkpoint_dir}")
+
+
+def _load_run(run_dir: Path) -> LoadedPolicy:
+    with open(run_dir / "config.yaml") as f:
+        cfg = yaml.safe_load(f)
+    algorithm = cfg["algorithm"]
+    state = newest_checkpoint(run_dir / "checkpoints")  # this seed's slice of each component
+    env = make_training_env({**cfg, "num_envs": 1}, algorithm, seeds=[cfg["seed"]])
+    agents = single_agent(algorithm, env, cfg["hidden"])
+    agents.load_state_dict(stack_agents([state["agents"]], agents.state_dict()))
+    env.transform.load_state_dict(state["env"]["transform"])
+    policy = Policy(algorithm, agents, env)
+    env.close()
+    return LoadedPolicy(cfg["seed"], cfg, algorithm, policy, state["frames"], run_dir)
+
+
+def load_policies(run_dir: str | Path) -> list[LoadedPolicy]:
+    """The agents of `run_dir`, by seed: the run itself (it holds config.yaml), or each
+    `seed<k>/` run directory under it."""
+    run_dir = Path(run_dir)
+    if (run_dir / "config.yaml").exists():
+        return [_load_run(run_dir)]
+    seeds = sorted(
+        (p for p in run_dir.glob("seed*") if p.name[4:].isdigit() and (p / "config.yaml").exists()),
+        key=lambda p: int(p.name[4:]),
+    )
+    if not seeds:
+        raise FileNotFoundError(
+            f"{run_dir} is not a run directory: no config.yaml in it nor in a seed<k>/ under it"
+        )
+    return [_load_run(p) for p in seeds]
