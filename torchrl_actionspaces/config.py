@@ -1,14 +1,17 @@
 """Recipe configs: a YAML file of defaults plus `key=value` command-line overrides.
 
 Keys are dotted for nested sections (`logger.backend=wandb`). A value is parsed as YAML
-(`lr=1e-3`, `resume=true`, `controller_settings.bound=[1, 1, 1, 0.5, 0.5, 0.5]`) and must
-match the type of its default; sections whose default is an empty mapping
+(`resume=true`, `controller_settings.bound=[1, 1, 1, 0.5, 0.5, 0.5]`) with numbers as
+Python writes them (`1e-3`, `2.5E-4`, `1_000_000`, `.5`; YAML 1.1 alone reads `1e-3` as a
+string and `010` as octal 8) and must match the type of its default; an integral float
+fills an int key (`total_frames=1e6`). Sections whose default is an empty mapping
 (`controller_settings`, `env_settings`) accept any key, checked later by `make_env`.
 """
 
 from __future__ import annotations
 
 import copy
+import re
 from pathlib import Path
 from typing import Any
 
@@ -17,11 +20,47 @@ import yaml
 Config = dict[str, Any]
 FREE_SECTIONS = ("controller_settings", "env_settings")
 
+_INT_TAG, _FLOAT_TAG = "tag:yaml.org,2002:int", "tag:yaml.org,2002:float"
+_DIGITS = r"[0-9](?:_?[0-9])*"
+_EXPONENT = rf"[eE][-+]?{_DIGITS}"
+_INT = re.compile(rf"^[-+]?{_DIGITS}$")
+_FLOAT = re.compile(
+    rf"^[-+]?(?:{_DIGITS}\.(?:{_DIGITS})?(?:{_EXPONENT})?|\.{_DIGITS}(?:{_EXPONENT})?"
+    rf"|{_DIGITS}{_EXPONENT}|\.(?:inf|Inf|INF))$|^\.(?:nan|NaN|NAN)$"
+)
+
+
+def _construct_float(loader: yaml.SafeLoader, node: yaml.ScalarNode) -> float:
+    """float() of the scalar; YAML's `.inf` / `-.inf` / `.nan` lose their dot first."""
+    text = loader.construct_scalar(node)
+    if text[-1].isalpha():
+        text = text.replace(".", "", 1)
+    return float(text)
+
+
+class _Loader(yaml.SafeLoader):
+    """YAML's safe loader with Python's number literals (int(), float()) for plain scalars."""
+
+
+_Loader.yaml_implicit_resolvers = {
+    first: [(tag, regexp) for tag, regexp in resolvers if tag not in (_INT_TAG, _FLOAT_TAG)]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_Loader.add_implicit_resolver(_INT_TAG, _INT, list("-+0123456789"))
+_Loader.add_implicit_resolver(_FLOAT_TAG, _FLOAT, list("-+.0123456789"))
+_Loader.add_constructor(_INT_TAG, lambda loader, node: int(loader.construct_scalar(node)))
+_Loader.add_constructor(_FLOAT_TAG, _construct_float)
+
+
+def parse_value(text: str) -> Any:
+    """A YAML value with Python's number literals: `1e-3` -> 0.001, `1_000_000` -> 1000000."""
+    return yaml.load(text, Loader=_Loader)
+
 
 def load_config(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Config:
     """Defaults from the YAML file at `path`, then each `key=value` override in order."""
     with open(path) as f:
-        cfg = yaml.safe_load(f)
+        cfg = yaml.load(f, Loader=_Loader)
     return apply_overrides(cfg, overrides)
 
 
@@ -47,9 +86,10 @@ def _check_type(key: str, default: Any, value: Any) -> Any:
     if isinstance(default, int) and isinstance(value, float) and value.is_integer():
         return int(value)
     if not isinstance(value, type(default)) or isinstance(value, bool) != isinstance(default, bool):
+        kind = type(default).__name__
         raise ValueError(
-            f"config key {key!r} takes a {type(default).__name__}, got {value!r} "
-            f"({type(value).__name__})"
+            f"config key {key!r} takes {'an' if kind[0] in 'aeiou' else 'a'} {kind}, "
+            f"got {value!r} ({type(value).__name__})"
         )
     return value
 
@@ -61,7 +101,7 @@ def apply_overrides(cfg: Config, overrides: list[str] | tuple[str, ...]) -> Conf
         key, sep, raw = item.partition("=")
         if not sep or not key:
             raise ValueError(f"override {item!r} is not of the form key=value")
-        value = yaml.safe_load(raw) if raw else None
+        value = parse_value(raw) if raw else None
         *sections, leaf = key.split(".")
         node = cfg
         for part in sections:
