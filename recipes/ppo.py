@@ -9,7 +9,6 @@ Writes logs, checkpoints, episodes.csv and summary.json into output_dir.
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import torch
 from torchrl.objectives.value import GAE
 
 from torchrl_actionspaces.algorithms.ppo import GaussianPolicy, PaperPPOLoss, make_ppo_actor_critic
+from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.make import make_collector, make_training_env
 from torchrl_actionspaces.runs import Run, seed_everything, stable_transitions
@@ -92,4 +92,4 @@ def main(argv: list[str]) -> dict:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    run_cli(main)

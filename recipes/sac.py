@@ -9,7 +9,6 @@ Writes logs, checkpoints (with the replay buffer), episodes.csv and summary.json
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
@@ -22,6 +21,7 @@ from torchrl_actionspaces.algorithms.sac import (
     SquashedGaussianPolicy,
     make_sac_networks,
 )
+from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.defaults import default_reward_scale
 from torchrl_actionspaces.make import make_collector, make_training_env
@@ -123,4 +123,4 @@ def main(argv: list[str]) -> dict:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    run_cli(main)

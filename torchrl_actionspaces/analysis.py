@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,8 +29,10 @@ import yaml
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from torchrl_actionspaces.cli import run_cli  # noqa: E402
 from torchrl_actionspaces.defaults import ALGORITHMS  # noqa: E402
 from torchrl_actionspaces.envs import TASKS  # noqa: E402
+from torchrl_actionspaces.errors import InputError, MissingInputError  # noqa: E402
 from torchrl_actionspaces.measure import steps_to_criterion  # noqa: E402
 from torchrl_actionspaces.sweep import CONTROLLER_ORDER, parse_list, parse_seeds  # noqa: E402
 from torchrl_actionspaces.transforms import CONTROLLERS  # noqa: E402
@@ -143,7 +144,7 @@ def find_runs(paths: list[Path]) -> tuple[list[RunResult], list[str]]:
     dirs: set[Path] = set()
     for path in paths:
         if not path.exists():
-            raise FileNotFoundError(f"{path} does not exist")
+            raise MissingInputError(f"{path} does not exist")
         for name in ("summary.json", "episodes.csv"):  # rglob includes path itself
             dirs.update(p.parent.resolve() for p in path.rglob(name))
     runs, unreadable = [], []
@@ -228,7 +229,7 @@ def make_table(
     controllers = controllers or found("controller", CONTROLLER_ORDER)
     seeds = seeds if seeds is not None else sorted({run.seed for run in runs})
     if not (algorithms and tasks and controllers):
-        raise ValueError("no runs found and none expected")
+        raise InputError("no runs found and none expected")
     by_key: dict[tuple[str, str, str, int], RunResult] = {}
     notes = list(notes)
     for run in runs:
@@ -453,7 +454,7 @@ def main(argv: list[str] | None = None) -> int:
             parse_seeds(args.seeds) if args.seeds else None,
             args.bootstrap_seed,
         )
-    except (ValueError, FileNotFoundError) as error:
+    except InputError as error:
         parser.error(str(error))
     print(table_markdown(table))
     for name in ("table.md", "table.tex", "curves.png", "curves.pdf"):
@@ -462,4 +463,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_cli(main)

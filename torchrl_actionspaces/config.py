@@ -17,6 +17,8 @@ from typing import Any
 
 import yaml
 
+from torchrl_actionspaces.errors import InputError
+
 Config = dict[str, Any]
 FREE_SECTIONS = ("controller_settings", "env_settings")
 
@@ -79,7 +81,7 @@ def _check_type(key: str, default: Any, value: Any) -> Any:
         return value
     if isinstance(default, bool):
         if not isinstance(value, bool):
-            raise ValueError(f"config key {key!r} takes true/false, got {value!r}")
+            raise InputError(f"config key {key!r} takes true/false, got {value!r}")
         return value
     if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
@@ -87,7 +89,7 @@ def _check_type(key: str, default: Any, value: Any) -> Any:
         return int(value)
     if not isinstance(value, type(default)) or isinstance(value, bool) != isinstance(default, bool):
         kind = type(default).__name__
-        raise ValueError(
+        raise InputError(
             f"config key {key!r} takes {'an' if kind[0] in 'aeiou' else 'a'} {kind}, "
             f"got {value!r} ({type(value).__name__})"
         )
@@ -95,12 +97,12 @@ def _check_type(key: str, default: Any, value: Any) -> Any:
 
 
 def apply_overrides(cfg: Config, overrides: list[str] | tuple[str, ...]) -> Config:
-    """A copy of `cfg` with `key=value` overrides applied; unknown keys raise ValueError."""
+    """A copy of `cfg` with `key=value` overrides applied; unknown keys raise InputError."""
     cfg = copy.deepcopy(cfg)
     for item in overrides:
         key, sep, raw = item.partition("=")
         if not sep or not key:
-            raise ValueError(f"override {item!r} is not of the form key=value")
+            raise InputError(f"override {item!r} is not of the form key=value")
         value = parse_value(raw) if raw else None
         *sections, leaf = key.split(".")
         node = cfg
@@ -109,6 +111,13 @@ def apply_overrides(cfg: Config, overrides: list[str] | tuple[str, ...]) -> Conf
         if not isinstance(node, dict) or (
             leaf not in node and not (len(sections) == 1 and sections[0] in FREE_SECTIONS)
         ):
-            raise ValueError(f"unknown config key {key!r}; valid keys: {', '.join(_keys(cfg))}")
+            raise InputError(f"unknown config key {key!r}; valid keys: {', '.join(_keys(cfg))}")
         node[leaf] = _check_type(key, node[leaf], value) if leaf in node else value
     return cfg
+
+
+def check_positive(cfg: Config, *keys: str) -> None:
+    """InputError unless every `cfg[key]` is > 0 (budgets, sizes, intervals)."""
+    for key in keys:
+        if not cfg[key] > 0:
+            raise InputError(f"{key} must be positive, got {cfg[key]}")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.robot import JOINT_LIMIT_RAD
 
 ALGORITHMS = ("ppo", "sac")
@@ -17,7 +18,7 @@ ALGORITHMS = ("ppo", "sac")
 def controller_defaults(controller: str, algorithm: str) -> dict[str, Any]:
     """Controller settings (bound, and for SAC + inverse dynamics scale and Kp)."""
     if algorithm not in ALGORITHMS:
-        raise ValueError(
+        raise InputError(
             f"unknown algorithm {algorithm!r}; valid algorithms: {', '.join(ALGORITHMS)}"
         )
     half_range = JOINT_LIMIT_RAD
@@ -37,7 +38,7 @@ def controller_defaults(controller: str, algorithm: str) -> dict[str, Any]:
     }
     if (controller, algorithm) not in table:
         valid = sorted({c for c, _ in table})
-        raise ValueError(
+        raise InputError(
             f"unknown controller {controller!r}; valid controllers: {', '.join(valid)}"
         )
     return dict(table[controller, algorithm])

@@ -11,6 +11,7 @@ from torchrl.envs import RewardSum, TransformedEnv, VecNormV2
 
 from torchrl_actionspaces.defaults import controller_defaults
 from torchrl_actionspaces.envs import TASKS
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.transforms import CONTROLLERS
 
 
@@ -41,12 +42,13 @@ def make_env(
 
     `settings` go to the task env or the controller, whichever takes the name (for
     example `hole_clearance_m=0.007`, `physics_steps_per_substep=5`, `bound=1.0`,
-    `mass_scale=1.1`). Unknown names raise ValueError listing the valid ones.
+    `mass_scale=1.1`). Unknown names, and settings a controller cannot take, raise
+    InputError (a ValueError) listing the valid ones.
     """
     if task not in TASKS:
-        raise ValueError(f"unknown task {task!r}; valid tasks: {', '.join(TASKS)}")
+        raise InputError(f"unknown task {task!r}; valid tasks: {', '.join(TASKS)}")
     if controller not in CONTROLLERS:
-        raise ValueError(
+        raise InputError(
             f"unknown controller {controller!r}; valid controllers: {', '.join(CONTROLLERS)}"
         )
     env_cls, ctrl_cls = TASKS[task], CONTROLLERS[controller]
@@ -54,7 +56,7 @@ def make_env(
     ctrl_keys = _keywords(ctrl_cls)
     unknown = set(settings) - env_keys - ctrl_keys
     if unknown:
-        raise ValueError(
+        raise InputError(
             f"unknown setting(s) {sorted(unknown)} for task {task!r} with controller "
             f"{controller!r}; valid settings: {sorted(env_keys | ctrl_keys)}"
         )
@@ -64,7 +66,13 @@ def make_env(
         device=device,
         **{k: v for k, v in settings.items() if k in env_keys},
     )
-    transform = ctrl_cls(**{k: v for k, v in settings.items() if k in ctrl_keys})
+    ctrl_settings = {k: v for k, v in settings.items() if k in ctrl_keys}
+    try:  # a controller's constructor only converts and checks its settings
+        transform = ctrl_cls(**ctrl_settings)
+    except (TypeError, ValueError) as error:
+        if isinstance(error, InputError):
+            raise
+        raise InputError(f"bad {controller} setting in {ctrl_settings}: {error}") from error
     return TransformedEnv(base, transform)
 
 

@@ -14,6 +14,8 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 
+from torchrl_actionspaces.errors import InputError
+
 
 def steps_to_criterion(
     end_steps: list[int] | np.ndarray,
@@ -28,7 +30,7 @@ def steps_to_criterion(
     ended, `scores[i]` its score. None when the criterion is never reached.
     """
     if window < 1:
-        raise ValueError(f"window must be positive, got {window}")
+        raise InputError(f"window must be positive, got {window}")
     scores = np.asarray(scores, dtype=np.float64)
     end_steps = np.asarray(end_steps)
     if len(scores) != len(end_steps):
@@ -45,6 +47,8 @@ class EpisodeTracker:
     """Collects finished episodes from collected batches and tracks the measurement."""
 
     def __init__(self, window: int = 100, criterion: float = 0.8) -> None:
+        if window < 1:
+            raise InputError(f"window must be positive, got {window}")
         self.window = window
         self.criterion = criterion
         self.end_steps: list[int] = []

@@ -13,6 +13,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from torchrl_actionspaces.errors import InputError
+
 ASSETS = Path(__file__).parent / "assets"
 TOOLS = ("peg", "hammer")
 TOOL_SITES = {"peg": "peg_tip", "hammer": "hammer_face"}
@@ -31,7 +33,7 @@ def robot_xml(tool: str, scene: str | ET.Element | None = None) -> ET.Element:
     its sections are appended after the robot's, so the arm keeps qpos[0:7].
     """
     if tool not in TOOLS:
-        raise ValueError(f"unknown tool {tool!r}; valid tools: {', '.join(TOOLS)}")
+        raise InputError(f"unknown tool {tool!r}; valid tools: {', '.join(TOOLS)}")
     root = ET.parse(ASSETS / "iiwa14.xml").getroot()
     tool_body = ET.parse(ASSETS / f"{tool}_tool.xml").getroot().find("worldbody/body")
     flange = root.find(".//site[@name='flange']")
@@ -75,7 +77,7 @@ def robot_model(
     model-mismatch experiments; 1.0 is the simulated robot.
     """
     if not mass_scale > 0:
-        raise ValueError(f"mass_scale must be positive, got {mass_scale}")
+        raise InputError(f"mass_scale must be positive, got {mass_scale}")
     model = compile_model(robot_xml(tool), gravity=gravity, timestep_s=timestep_s)
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
     scaled = [model.body(name).id for name in (*LINKS, "tool")]

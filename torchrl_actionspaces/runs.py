@@ -23,6 +23,8 @@ import yaml
 from tensordict import TensorDictBase
 from tqdm import tqdm
 
+from torchrl_actionspaces.config import check_positive
+from torchrl_actionspaces.errors import InputError, MissingInputError
 from torchrl_actionspaces.measure import EpisodeTracker
 
 LOGGER_BACKENDS = ("csv", "wandb", "none")
@@ -43,7 +45,7 @@ def make_logger(backend: str, output_dir: Path, exp_name: str, project: str):
         from torchrl.record.loggers import WandbLogger
 
         return WandbLogger(exp_name, offline=True, save_dir=str(output_dir), project=project)
-    raise ValueError(f"unknown logger.backend {backend!r}; valid: {', '.join(LOGGER_BACKENDS)}")
+    raise InputError(f"unknown logger.backend {backend!r}; valid: {', '.join(LOGGER_BACKENDS)}")
 
 
 def rng_state() -> dict[str, Any]:
@@ -88,19 +90,17 @@ class Run:
 
     def __init__(self, cfg: dict[str, Any], algorithm: str) -> None:
         if cfg["logger"]["backend"] not in LOGGER_BACKENDS:
-            raise ValueError(
+            raise InputError(
                 f"unknown logger.backend {cfg['logger']['backend']!r}; "
                 f"valid: {', '.join(LOGGER_BACKENDS)}"
             )
-        for key in ("total_frames", "checkpoint_interval"):
-            if cfg[key] <= 0:
-                raise ValueError(f"{key} must be positive, got {cfg[key]}")
+        check_positive(cfg, "total_frames", "checkpoint_interval")
         self.cfg = cfg
         self.algorithm = algorithm
         self.dir = Path(cfg["output_dir"])
         self.checkpoint_dir = self.dir / "checkpoints"
         if cfg["resume"] and not self.checkpoints():
-            raise FileNotFoundError(
+            raise MissingInputError(
                 f"resume=true but {self.checkpoint_dir} holds no checkpoint to resume from"
             )
         self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
@@ -165,7 +165,7 @@ class Run:
         """Load the newest readable checkpoint into `components` and the run's counters."""
         state = self.load_checkpoint()
         if state is None:
-            raise FileNotFoundError(f"no readable checkpoint in {self.checkpoint_dir}")
+            raise MissingInputError(f"no readable checkpoint in {self.checkpoint_dir}")
         for name, component in components.items():
             component.load_state_dict(state[name])
 

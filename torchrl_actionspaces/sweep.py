@@ -32,9 +32,11 @@ from typing import Any
 
 import submitit
 
-from torchrl_actionspaces.config import load_config
+from torchrl_actionspaces.cli import run_cli
+from torchrl_actionspaces.config import load_config, parse_value
 from torchrl_actionspaces.defaults import ALGORITHMS
 from torchrl_actionspaces.envs import TASKS
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.transforms import CONTROLLERS
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
@@ -126,7 +128,7 @@ def parse_list(text: str, valid: tuple[str, ...], what: str) -> list[str]:
     items = [item.strip() for item in text.split(",") if item.strip()]
     unknown = [item for item in items if item not in valid]
     if unknown or not items:
-        raise ValueError(
+        raise InputError(
             f"unknown {what} {', '.join(unknown) or '(none)'}; valid: {', '.join(valid)}"
         )
     return items
@@ -137,9 +139,11 @@ def parse_seeds(text: str) -> list[int]:
     seeds: list[int] = []
     for item in text.split(","):
         low, _, high = item.strip().partition("-")
+        if not (low.isdigit() and (high or low).isdigit()):
+            raise InputError(f"seeds must be non-negative integers, got {text!r}")
         seeds += range(int(low), int(high or low) + 1)
-    if not seeds or min(seeds) < 0:
-        raise ValueError(f"seeds must be non-negative integers, got {text!r}")
+    if not seeds:
+        raise InputError(f"seeds must be non-negative integers, got {text!r}")
     return sorted(set(seeds))
 
 
@@ -149,12 +153,22 @@ def parse_frames(text: str | None, algorithms: list[str]) -> dict[str, int | Non
     if text is None:
         return frames
     if "=" not in text:
-        return dict.fromkeys(algorithms, int(float(text)))
+        return dict.fromkeys(algorithms, _frame_count(text))
     for item in text.split(","):
         algorithm, _, value = item.partition("=")
         parse_list(algorithm, ALGORITHMS, "algorithm")
-        frames[algorithm.strip()] = int(float(value))
+        frames[algorithm.strip()] = _frame_count(value)
     return frames
+
+
+def _frame_count(text: str) -> int:
+    """A step count written as an int or an integral float ("500000", "5e5", "1_000_000")."""
+    value = parse_value(text)
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if not isinstance(value, int) or isinstance(value, bool):
+        raise InputError(f"total frames must be an integer, got {text!r}")
+    return value
 
 
 def split_overrides(overrides: Sequence[str], algorithms: list[str]) -> dict[str, tuple[str, ...]]:
@@ -168,7 +182,7 @@ def split_overrides(overrides: Sequence[str], algorithms: list[str]) -> dict[str
         key = override.partition("=")[0]
         if key in RESERVED_KEYS:
             option = "--total-frames" if key == "total_frames" else "the sweep's options"
-            raise ValueError(f"{key} is set by the sweep; use {option}")
+            raise InputError(f"{key} is set by the sweep; use {option}")
         for algorithm in targets:
             if algorithm in split:
                 split[algorithm].append(override)
@@ -193,7 +207,7 @@ def plan(
         cfg = load_config(RECIPES / f"{algorithm}.yaml", per_algorithm[algorithm])
         total = cfg["total_frames"] if frames.get(algorithm) is None else frames[algorithm]
         if total <= 0:
-            raise ValueError(f"total frames must be positive, got {total}")
+            raise InputError(f"total frames must be positive, got {total}")
         for task in tasks:
             for controller in controllers:
                 for seed in seeds:
@@ -247,7 +261,7 @@ def launch_local(specs: list[RunSpec], jobs: int, poll_s: float = 0.5) -> dict[s
     Each run gets its own session, so a Ctrl-C reaches only this launcher, which then
     stops every running run (checkpoint and exit, resumable by the next sweep)."""
     if jobs < 1:
-        raise ValueError(f"jobs must be positive, got {jobs}")
+        raise InputError(f"jobs must be positive, got {jobs}")
     queue = list(specs)
     running: dict[str, tuple[RunSpec, subprocess.Popen, float]] = {}
     codes: dict[str, int] = {}
@@ -396,7 +410,7 @@ def main(argv: list[str] | None = None) -> int:
             parse_frames(args.total_frames, algorithms),
             args.overrides,
         )
-    except ValueError as error:
+    except InputError as error:
         parser.error(str(error))
     todo = pending(specs)
     if args.write_commands:
@@ -442,4 +456,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_cli(main)

@@ -25,6 +25,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.robot import NUM_JOINTS, TORQUE_LIMIT_NM, scene_model
 from torchrl_actionspaces.rotations import cross
 
@@ -76,16 +77,16 @@ class ArmTaskEnv(EnvBase):
         physics_threads: int = 1,
     ) -> None:
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+            raise InputError(f"num_envs must be a positive integer, got {num_envs!r}")
         if not isinstance(physics_steps_per_substep, int) or physics_steps_per_substep < 1:
-            raise ValueError(
+            raise InputError(
                 "physics_steps_per_substep must be a positive integer, "
                 f"got {physics_steps_per_substep!r}"
             )
         if not unstable_speed_rad_s > 0:
-            raise ValueError(f"unstable_speed_rad_s must be positive, got {unstable_speed_rad_s}")
+            raise InputError(f"unstable_speed_rad_s must be positive, got {unstable_speed_rad_s}")
         if not isinstance(physics_threads, int) or physics_threads < 0:
-            raise ValueError(
+            raise InputError(
                 f"physics_threads must be a non-negative integer, got {physics_threads!r}"
             )
         super().__init__(device=device, batch_size=torch.Size([num_envs]))

@@ -34,6 +34,7 @@ import mujoco
 import numpy as np
 
 from torchrl_actionspaces.envs.base import ArmTaskEnv
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.robot import JOINT_LIMIT_RAD, NUM_JOINTS, robot_model, scene_model
 from torchrl_actionspaces.rotations import mat_to_quat, relative_rotvec, rotvec_to_mat
 
@@ -178,7 +179,7 @@ class PegInsertionEnv(ArmTaskEnv):
         **kwargs,
     ) -> None:
         if not 0 < hole_clearance_m < HOLE_WALL_OUTER_RADIUS_M - PEG_RADIUS_M:
-            raise ValueError(f"hole_clearance_m must be in (0, 0.043) m, got {hole_clearance_m}")
+            raise InputError(f"hole_clearance_m must be in (0, 0.043) m, got {hole_clearance_m}")
         self.hole_clearance_m = float(hole_clearance_m)
         super().__init__(num_envs, **kwargs)
 

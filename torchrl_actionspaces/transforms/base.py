@@ -33,6 +33,7 @@ from torchrl.data import Bounded, Composite, TensorSpec
 from torchrl.envs import Transform
 
 from torchrl_actionspaces.envs.base import SUBSTEP_DT_S, ArmTaskEnv, check_finite, check_float
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.robot import (
     NUM_JOINTS,
     TOOL_SITES,
@@ -105,12 +106,17 @@ class ControllerTransform(Transform):
         self.action_dim = action_dim
         self.needs = frozenset(needs)
         if not isinstance(substeps, int) or substeps < 1:
-            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+            raise InputError(f"substeps must be a positive integer, got {substeps!r}")
         if not mass_scale > 0:
-            raise ValueError(f"mass_scale must be positive, got {mass_scale}")
-        bound = np.broadcast_to(np.asarray(bound, dtype=np.float64), (self.action_dim,))
+            raise InputError(f"mass_scale must be positive, got {mass_scale}")
+        try:
+            bound = np.broadcast_to(np.asarray(bound, dtype=np.float64), (self.action_dim,))
+        except (TypeError, ValueError):  # not numbers, or not 1 or action_dim of them
+            raise InputError(
+                f"bound must be one number or {self.action_dim} numbers, got {bound!r}"
+            ) from None
         if not (np.isfinite(bound).all() and (bound > 0).all()):
-            raise ValueError(f"bound must be positive and finite, got {bound}")
+            raise InputError(f"bound must be positive and finite, got {bound}")
         self.bound = bound.copy()
         self.mass_scale = float(mass_scale)
         self.substeps = substeps

@@ -26,6 +26,7 @@ import numba
 import numpy as np
 
 from torchrl_actionspaces.envs.base import ArmTaskEnv
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.rotations import log_relative, rotvec_to_mat
 from torchrl_actionspaces.transforms.base import ControllerTransform, RobotState
 
@@ -70,7 +71,7 @@ class ImpedanceController(ControllerTransform):
             substeps=substeps,
         )
         if position_frame is not None and position_frame not in FRAMES:
-            raise ValueError(f"position_frame must be one of {FRAMES}, got {position_frame!r}")
+            raise InputError(f"position_frame must be one of {FRAMES}, got {position_frame!r}")
         self._scales = (position_scale_m, rotation_scale_rad, position_frame)
         self.position_scale_m = 0.9 if position_scale_m is None else float(position_scale_m)
         self.rotation_scale_rad = 0.3 if rotation_scale_rad is None else float(rotation_scale_rad)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.robot import JOINT_LIMIT_RAD
 from torchrl_actionspaces.transforms.base import JointSetpointController, RobotState
 
@@ -53,7 +54,7 @@ class InverseDynamicsController(JointSetpointController):
             substeps=substeps,
         )
         if not kp > 0:
-            raise ValueError(f"kp must be positive, got {kp}")
+            raise InputError(f"kp must be positive, got {kp}")
         self.kp = float(kp)
         self.kd = 2 * np.sqrt(self.kp) if kd is None else float(kd)
 

@@ -1,0 +1,17 @@
+"""Bad input: the errors a user's settings, names, paths or command lines cause.
+
+`InputError` is a ValueError, so `except ValueError` still catches it; the command-line
+entry points (`cli.run_cli`) turn it, and only it, into `error: <message>` and exit
+status 2. A ValueError that is not an InputError is a bug or a crash and keeps its
+traceback.
+"""
+
+from __future__ import annotations
+
+
+class InputError(ValueError):
+    """A setting, name or value the user gave is unknown, of the wrong type or impossible."""
+
+
+class MissingInputError(InputError, FileNotFoundError):
+    """A file or directory the user named (a run directory, a checkpoint) is not there."""
