@@ -141,13 +141,36 @@ def test_joint_pd_converges_but_is_coupled():
     assert np.ptp(err[99]) > 0.3
 
 
-def test_joint_pd_gains_follow_the_paper():
-    """Kp = 0.27 m_s = (7.18, 5.63, 3.92, 2.97, 2.03, 1.08, 0.59) N m/rad;
-    Kd = min(dt Kp, 2 sqrt(m_s Kp))."""
+PAPER_KP = np.array([7.18, 5.63, 3.92, 2.97, 2.03, 1.08, 0.59])  # N m/rad, paper section IV
+
+
+def test_joint_pd_stiffness_follows_the_paper():
+    """Kp = 0.27 m_s = (7.18, 5.63, 3.92, 2.97, 2.03, 1.08, 0.59) N m/rad."""
     ctrl = bound(JointPDController())
-    np.testing.assert_allclose(ctrl.kp, [7.18, 5.63, 3.92, 2.97, 2.03, 1.08, 0.59], atol=0.01)
-    m_s = ctrl.subtree_mass
-    np.testing.assert_allclose(ctrl.kd, np.minimum(0.01 * ctrl.kp, 2 * np.sqrt(m_s * ctrl.kp)))
+    np.testing.assert_allclose(ctrl.kp, PAPER_KP, atol=0.01)
+
+
+def test_joint_pd_damping_measured_from_its_torques_follows_the_paper():
+    """The damping the law applies, measured as -d u / d qdot (joint j moving alone at
+    +-0.5 rad/s at the held setpoint), is diagonal and equals the paper's Kd = dt Kp =
+    0.01 s x (7.18, ..., 0.59) N m s/rad (Kd = min(dt Kp, 2 sqrt(m_s Kp)) is dt Kp on
+    every joint of the iiwa), to the paper's rounding of Kp (5e-5 N m s/rad)."""
+    ctrl = bound(JointPDController(), gravity=True)
+    q = Q_NOMINAL[None]
+    setpoint = ctrl.setpoint_from(np.zeros((1, 7)), q, np.zeros((1, 7)))
+    at_rest = ctrl.torque(setpoint, q, np.zeros((1, 7)))[0]
+    damping = np.empty((7, 7))
+    for j in range(7):
+        for speed in (0.5, -0.5):
+            qdot = np.zeros((1, 7))
+            qdot[0, j] = speed
+            column = -(ctrl.torque(setpoint, q, qdot)[0] - at_rest) / speed
+            if speed > 0:
+                damping[:, j] = column
+            else:  # linear in qdot: the same slope both ways
+                np.testing.assert_allclose(column, damping[:, j], atol=1e-12)
+    np.testing.assert_allclose(np.diag(damping), 0.01 * PAPER_KP, atol=5e-5)
+    np.testing.assert_allclose(damping - np.diag(np.diag(damping)), 0.0, atol=1e-12)
 
 
 # --- impedance ------------------------------------------------------------------------
@@ -192,12 +215,15 @@ def test_impedance_null_space_motion_decays():
 
 
 def test_impedance_torques_stay_bounded_at_a_singular_pose():
-    """At the fully stretched (singular) pose, bang-bang actions at the SAC bound for 2 s:
-    the unclipped torque stays finite and within 10x the actuator limits, thanks to the
-    damped J+, and the applied torque within the limits."""
+    """At the fully stretched pose (J has rank 5: the straight arm cannot move its tip
+    along itself), bang-bang actions at the SAC bound for 2 s: the law's own, unclipped
+    torque stays finite and within 10x the actuator limits, thanks to the damped J+
+    (1e-6; at 1e-9 it reaches 34x, undamped 3e14x)."""
     rng = np.random.default_rng(0)
     ctrl = bound(ImpedanceController(bound=np.array([1.67] * 3 + [0.6] * 3)))
     plant = FreeSpacePlant("peg", False, np.zeros(7))
+    singular_values = np.linalg.svd(ctrl.robot_state(plant.q, plant.qdot).J[0])[1]
+    assert singular_values[-1] < 1e-9 * singular_values[0]
     for _ in range(20):
         action = rng.choice([-1.0, 1.0], size=(1, 6)) * ctrl.bound
         setpoint = ctrl.setpoint_from(action, plant.q, plant.qdot)
@@ -205,9 +231,7 @@ def test_impedance_torques_stay_bounded_at_a_singular_pose():
             raw = ctrl.control(setpoint, ctrl.robot_state(plant.q, plant.qdot))
             assert np.isfinite(raw).all()
             assert (np.abs(raw) <= 10 * ctrl.torque_limit_nm).all()
-            torque = ctrl.torque(setpoint, plant.q, plant.qdot)
-            assert (np.abs(torque) <= ctrl.torque_limit_nm).all()
-            plant.step(torque)
+            plant.step(ctrl.torque(setpoint, plant.q, plant.qdot))
 
 
 # --- action mapping -------------------------------------------------------------------

@@ -99,3 +99,43 @@ def test_impedance_scales_and_frame_follow_the_task(task, expected):
     assert (ctrl.position_scale_m, ctrl.rotation_scale_rad, ctrl.position_frame) == expected
     ctrl = make_env(task, "impedance", position_scale_m=0.5, position_frame="world").transform
     assert (ctrl.position_scale_m, ctrl.position_frame) == (0.5, "world")
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+def test_policy_step_reward_is_the_sum_of_its_substep_rewards_times_dt(task):
+    """The reward of a policy step through make_env is sum_k r(s_k) x 0.01 s over its 10
+    substeps, r the task's reward at the state after substep k (recorded here around the
+    base env's substep). A world that diverges in substep 5 gets the rewards of substeps
+    1-4 only: the unstable substep contributes 0 and its episode is over."""
+    env = make_env(task, "joint_pd", num_envs=2, seed=0)
+    base = env.base_env
+    substep = base.substep
+    recorded, blow_up_before = [], {}
+
+    def recording_substep(torque):
+        if len(recorded) in blow_up_before:
+            base.qvel[blow_up_before[len(recorded)], :7] = 1e15
+        substep(torque)
+        recorded.append(base._substep_reward().copy())
+
+    base.substep = recording_substep
+    td = env.reset()
+    if task == "hammer":  # the reward, -h - hdot of the nail, moves once the nail does
+        base.qpos[:, base._nail_qpos] = -0.03
+        base.qvel[:, base._nail_dof] = -0.2
+        base.batch.bind("qfrc_applied")[:, base._nail_dof] = -50.0
+    action = torch.tensor([[0.3] * 7, [-0.2] * 7])
+    td = env.step(td.set("action", action))
+    assert len(recorded) == 10
+    assert np.ptp(np.array(recorded), axis=0).min() > 0  # the substeps' rewards differ
+    expected = 0.01 * np.sum(recorded, axis=0)
+    np.testing.assert_allclose(td["next", "reward"][:, 0].numpy(), expected, rtol=1e-6)
+
+    recorded.clear()
+    blow_up_before[4] = 1  # world 1 diverges in the 5th substep
+    td = env.step(td["next"].clone().set("action", action))
+    assert len(recorded) == 10
+    assert td["next", "unstable"][:, 0].tolist() == [False, True]
+    steps = np.array(recorded)
+    expected = 0.01 * np.array([steps[:, 0].sum(), steps[:4, 1].sum()])
+    np.testing.assert_allclose(td["next", "reward"][:, 0].numpy(), expected, rtol=1e-6)

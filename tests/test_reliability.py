@@ -11,8 +11,10 @@ import pytest
 import torch
 from tensordict import TensorDict
 from test_recipes import RECIPES, SMALL, read_episodes, run
+from torchrl.objectives import ClipPPOLoss
 
 from torchrl_actionspaces import make_env
+from torchrl_actionspaces.algorithms.ppo import PaperPPOLoss
 from torchrl_actionspaces.envs.hammer import INITIAL_Q
 
 
@@ -56,11 +58,21 @@ def test_divergence_resets_only_the_affected_env_and_flags_it():
 
 
 @pytest.mark.parametrize("name", ["ppo", "sac"])
-def test_training_continues_through_divergence(tmp_path, name):
+def test_training_continues_through_divergence(tmp_path, monkeypatch, name):
     """A torque controller 50x too strong (110 N m per unit on joint 1) spins the arm past
     the 50 rad/s stability limit: those episodes are flagged and counted, training goes
-    on to its budget, and nothing non-finite reaches the networks or the replay buffer."""
+    on to its budget, and nothing non-finite reaches the networks or the replay buffer.
+    PPO's loss sees every stable transition of each batch once per epoch and no unstable
+    one: epochs x (frames - unstable transitions) rows, each unstable episode ending in
+    one unstable transition."""
     frames = 2048 if name == "ppo" else 300
+    seen = []  # per loss call: (rows, unstable rows)
+
+    def recording_forward(self, tensordict):
+        seen.append((tensordict.shape[0], int(tensordict["next", "unstable"].sum())))
+        return ClipPPOLoss.forward(self, tensordict)
+
+    monkeypatch.setattr(PaperPPOLoss, "forward", recording_forward)
     summary = run(
         name,
         tmp_path,
@@ -71,6 +83,10 @@ def test_training_continues_through_divergence(tmp_path, name):
     assert summary["complete"] and summary["unstable_episodes"] > 0
     state = torch.load(tmp_path / "checkpoints" / f"ckpt_{frames:012d}.pt", weights_only=False)
     assert all(torch.isfinite(v).all() for v in state["loss"].values() if v.is_floating_point())
+    if name == "ppo":
+        epochs = 4  # ppo.yaml
+        assert sum(rows for rows, _ in seen) == epochs * (frames - summary["unstable_episodes"])
+        assert sum(unstable for _, unstable in seen) == 0
     if name == "sac":
         storage = state["buffer"]["_storage"]
         stored = {k: v[: storage["_len"]] for k, v in storage["_storage"].items()}
