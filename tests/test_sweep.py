@@ -120,13 +120,37 @@ def test_local_sweep_runs_then_relaunches_only_what_is_missing(tmp_path, capsys)
     assert json.loads((seed1 / "summary.json").read_text())["complete"]
 
 
+def recipe_and_its_parent(pid: int) -> tuple[int, int]:
+    """The process running a recipe script among the descendants of `pid`, and its parent
+    (a job's task process; a process's children may include multiprocessing helpers)."""
+    for child in children(pid):
+        if b"recipes/" in Path(f"/proc/{child}/cmdline").read_bytes():
+            return child, pid
+        try:
+            return recipe_and_its_parent(child)
+        except LookupError:
+            continue
+    raise LookupError(f"no recipe process under {pid}")
+
+
+def pending_signals(pid: int) -> int:
+    """The signals pending for process `pid`, as a bit mask (bit n - 1 for signal n)."""
+    status = Path(f"/proc/{pid}/status").read_text().splitlines()
+    fields = dict(line.split(":\t", 1) for line in status if ":\t" in line)
+    return int(fields["SigPnd"], 16) | int(fields["ShdPnd"], 16)
+
+
 def test_submitit_array_requeues_a_preempted_run_from_its_checkpoint(tmp_path):
     """Two real runs as one submitit job array (submitit's local executor). The first is
     preempted (the preemption signal, USR2, sent to its job) after its first checkpoint:
     the job stops the recipe, which checkpoints and exits, and is requeued; the requeued
-    attempt continues with resume=true and ends at total_frames. The analysis finds both."""
-    total = 2048
-    specs = specs_for(tmp_path / "runs", [0, 1], total, "checkpoint_interval=256")
+    attempt continues with resume=true and ends at total_frames. The analysis finds both.
+
+    Deterministic: the recipe is frozen (SIGSTOP) from its first checkpoint until the
+    job's SIGTERM is pending for it, so it cannot finish first; it then stops within
+    the batch it was collecting, at most 2 x 256 steps after the checkpoint it froze at."""
+    total, batch = 2048, 256
+    specs = specs_for(tmp_path / "runs", [0, 1], total, f"checkpoint_interval={batch}")
     specs[1] = dataclasses.replace(specs[1], total_frames=512)
     executor = submitit.LocalExecutor(tmp_path / "submitit")
     executor.update_parameters(timeout_min=60)  # no timeout: a preemption
@@ -136,9 +160,24 @@ def test_submitit_array_requeues_a_preempted_run_from_its_checkpoint(tmp_path):
         deadline = time.monotonic() + 120
         while not list(checkpoints.glob("ckpt_*.pt")):
             assert time.monotonic() < deadline and not jobs[0].done(), jobs[0].stderr()
-            time.sleep(0.1)
-        job_process = children(jobs[0]._process.pid)[0]  # the controller's task process
+            time.sleep(0.01)
+        recipe_process, job_process = recipe_and_its_parent(jobs[0]._process.pid)
+        os.kill(recipe_process, signal.SIGSTOP)
+        frozen_at = max(int(p.stem.split("_")[1]) for p in checkpoints.glob("ckpt_*.pt"))
+        assert frozen_at + 2 * batch < total, f"froze too late, at {frozen_at} steps"
         os.kill(job_process, signal.SIGUSR2)
+        deadline = time.monotonic() + 60
+        while not pending_signals(recipe_process) & (1 << (signal.SIGTERM - 1)):
+            assert time.monotonic() < deadline, (
+                f"the job did not signal the recipe {recipe_process}: "
+                f"{Path(f'/proc/{recipe_process}/status').read_text()}\n{jobs[0].stderr()}"
+            )
+            time.sleep(0.01)
+        os.kill(recipe_process, signal.SIGCONT)
+        deadline = time.monotonic() + 600
+        while not all(job.done() for job in jobs):
+            assert time.monotonic() < deadline, "the jobs did not finish in 10 minutes"
+            time.sleep(0.5)
         summaries = [job.result() for job in jobs]
     finally:
         for job in jobs:
