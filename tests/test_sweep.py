@@ -133,6 +133,13 @@ def recipe_and_its_parent(pid: int) -> tuple[int, int]:
     raise LookupError(f"no recipe process under {pid}")
 
 
+def stopped(pid: int) -> bool:
+    """Every thread of process `pid` is stopped (a signal sent before that may be taken
+    by a thread still running, and so never show as pending)."""
+    threads = Path(f"/proc/{pid}/task").iterdir()
+    return all((t / "stat").read_text().rpartition(") ")[2][0] == "T" for t in threads)
+
+
 def pending_signals(pid: int) -> int:
     """The signals pending for process `pid`, as a bit mask (bit n - 1 for signal n)."""
     status = Path(f"/proc/{pid}/status").read_text().splitlines()
@@ -146,9 +153,10 @@ def test_submitit_array_requeues_a_preempted_run_from_its_checkpoint(tmp_path):
     the job stops the recipe, which checkpoints and exits, and is requeued; the requeued
     attempt continues with resume=true and ends at total_frames. The analysis finds both.
 
-    Deterministic: the recipe is frozen (SIGSTOP) from its first checkpoint until the
-    job's SIGTERM is pending for it, so it cannot finish first; it then stops within
-    the batch it was collecting, at most 2 x 256 steps after the checkpoint it froze at."""
+    Deterministic: the recipe is frozen (SIGSTOP, every thread stopped) from its first
+    checkpoint until the job's SIGTERM is pending for it, so it cannot finish first; it
+    then stops within the batch it was collecting, at most 2 x 256 steps after the
+    checkpoint it froze at."""
     total, batch = 2048, 256
     specs = specs_for(tmp_path / "runs", [0, 1], total, f"checkpoint_interval={batch}")
     specs[1] = dataclasses.replace(specs[1], total_frames=512)
@@ -163,6 +171,8 @@ def test_submitit_array_requeues_a_preempted_run_from_its_checkpoint(tmp_path):
             time.sleep(0.01)
         recipe_process, job_process = recipe_and_its_parent(jobs[0]._process.pid)
         os.kill(recipe_process, signal.SIGSTOP)
+        while not stopped(recipe_process):
+            time.sleep(0.01)
         frozen_at = max(int(p.stem.split("_")[1]) for p in checkpoints.glob("ckpt_*.pt"))
         assert frozen_at + 2 * batch < total, f"froze too late, at {frozen_at} steps"
         os.kill(job_process, signal.SIGUSR2)
