@@ -11,21 +11,22 @@ checkpoints, episodes.csv and summary.json into output_dir/seed<k>.
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
 import torch
-from torchrl.objectives.value.functional import generalized_advantage_estimate
 
 from torchrl_actionspaces.algorithms.ensemble import AgentGenerators, clip_grad_norm_per_agent
 from torchrl_actionspaces.algorithms.ppo import (
     PPOAgents,
     PPOAgentsPolicy,
+    agents_advantages,
     make_ppo_actor_critic,
     ppo_agents_loss,
 )
-from torchrl_actionspaces.config import config_seeds, load_config
+from torchrl_actionspaces.cli import run_cli
+from torchrl_actionspaces.config import check_positive, config_seeds, load_config
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.make import make_collector, make_training_env
 from torchrl_actionspaces.runs import AgentRuns, EnvState, seed_everything
 from torchrl_actionspaces.video import TrainingVideo
@@ -37,11 +38,9 @@ def main(argv: list[str]) -> list[dict]:
     """Train one agent per seed; return each seed's summary."""
     # --- settings ---------------------------------------------------------------------
     cfg = load_config(Path(__file__).with_suffix(".yaml"), argv, algorithm="ppo")
-    for key in ("frames_per_batch", "num_envs", "epochs", "num_minibatches"):
-        if cfg[key] <= 0:
-            raise ValueError(f"{key} must be positive, got {cfg[key]}")
+    check_positive(cfg, "frames_per_batch", "num_envs", "epochs", "num_minibatches")
     if cfg["frames_per_batch"] % cfg["num_envs"]:
-        raise ValueError("frames_per_batch must be a multiple of num_envs")
+        raise InputError("frames_per_batch must be a multiple of num_envs")
     seeds = config_seeds(cfg)
     torch.set_num_threads(cfg["torch_threads"])
 
@@ -83,32 +82,15 @@ def main(argv: list[str]) -> list[dict]:
     for batch in collector if not run.done else []:
         fps = batch.numel() / num_agents / (time.monotonic() - tic)
         reached = run.record_batch(batch, fps)
-        # GAE per env row, with V from each agent's own value network; time-limit ends
-        # count as terminal when timeout_terminal
-        with torch.no_grad():
-            obs = batch["observation"].reshape(num_agents, -1, batch["observation"].shape[-1])
-            next_obs = batch["next", "observation"].reshape(obs.shape)
-            value = agents.value(obs).reshape(*batch.shape, 1)
-            next_value = agents.value(next_obs).reshape(*batch.shape, 1)
-            done = batch["next", "done"]
-            terminated = done if cfg["timeout_terminal"] else batch["next", "terminated"]
-            advantage, value_target = generalized_advantage_estimate(
-                cfg["gamma"],
-                cfg["gae_lambda"],
-                value,
-                next_value,
-                batch["next", "reward"],
-                done=done,
-                terminated=terminated,
-            )
-        flat = {  # [K, n T, ...] per agent; unstable transitions masked out of the loss
-            "observation": obs,
-            "action": batch["action"].reshape(num_agents, -1, batch["action"].shape[-1]),
-            "action_log_prob": batch["action_log_prob"].reshape(num_agents, -1),
-            "advantage": advantage.reshape(num_agents, -1),
-            "state_value": value.reshape(num_agents, -1),
-            "value_target": value_target.reshape(num_agents, -1),
-        }
+        # GAE per env row with V from each agent's own value network: [K, n T] per agent;
+        # unstable transitions are masked out of the loss
+        flat = agents_advantages(
+            agents,
+            batch,
+            gamma=cfg["gamma"],
+            lmbda=cfg["gae_lambda"],
+            timeout_terminal=cfg["timeout_terminal"],
+        )
         stable = ~batch["next", "unstable"].reshape(num_agents, -1)
         for value in flat.values():
             stable &= torch.isfinite(value).reshape(num_agents, stable.shape[1], -1).all(-1)
@@ -154,4 +136,4 @@ def _expand(index: torch.Tensor, value: torch.Tensor) -> torch.Tensor:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    run_cli(main)

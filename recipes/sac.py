@@ -13,7 +13,6 @@ output_dir/seed<k>.
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
@@ -27,7 +26,8 @@ from torchrl_actionspaces.algorithms.sac import (
     make_sac_networks,
     sac_agents_loss,
 )
-from torchrl_actionspaces.config import config_seeds, load_config
+from torchrl_actionspaces.cli import run_cli
+from torchrl_actionspaces.config import check_positive, config_seeds, load_config
 from torchrl_actionspaces.defaults import default_reward_scale
 from torchrl_actionspaces.make import make_collector, make_training_env
 from torchrl_actionspaces.runs import AgentRuns, EnvState, seed_everything
@@ -40,9 +40,7 @@ def main(argv: list[str]) -> list[dict]:
     """Train one agent per seed; return each seed's summary."""
     # --- settings ---------------------------------------------------------------------
     cfg = load_config(Path(__file__).with_suffix(".yaml"), argv, algorithm="sac")
-    for key in ("frames_per_batch", "num_envs", "batch_size", "buffer_size"):
-        if cfg[key] <= 0:
-            raise ValueError(f"{key} must be positive, got {cfg[key]}")
+    check_positive(cfg, "frames_per_batch", "num_envs", "batch_size", "buffer_size")
     reward_scale = cfg["reward_scale"] or default_reward_scale(cfg["task"], "sac")
     seeds = config_seeds(cfg)
     num_agents = len(seeds)
@@ -146,4 +144,4 @@ def main(argv: list[str]) -> list[dict]:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    run_cli(main)

@@ -12,7 +12,9 @@ import torch
 from tensordict import TensorDict
 from test_recipes import RECIPES, SMALL, read_episodes, recipe, run
 
+import torchrl_actionspaces.algorithms.ppo as ppo_module
 from torchrl_actionspaces import make_env
+from torchrl_actionspaces.algorithms.ppo import ppo_agents_loss
 from torchrl_actionspaces.envs.hammer import INITIAL_Q
 
 
@@ -56,11 +58,22 @@ def test_divergence_resets_only_the_affected_env_and_flags_it():
 
 
 @pytest.mark.parametrize("name", ["ppo", "sac"])
-def test_training_continues_through_divergence(tmp_path, name):
+def test_training_continues_through_divergence(tmp_path, monkeypatch, name):
     """A torque controller 50x too strong (110 N m per unit on joint 1) spins the arm past
     the 50 rad/s stability limit: those episodes are flagged and counted, training goes
-    on to its budget, and nothing non-finite reaches the networks or the replay buffer."""
+    on to its budget, and nothing non-finite reaches the networks or the replay buffer.
+    PPO's loss counts every stable transition of each batch once per epoch and no unstable
+    one: epochs x (frames - unstable transitions) rows, each unstable episode ending in
+    one unstable transition."""
     frames = 2048 if name == "ppo" else 300
+    counted = []  # per loss call: the rows that count
+
+    def recording_loss(agents, batch, **kwargs):
+        mask = batch.get("mask")
+        counted.append(batch["advantage"].shape[1] if mask is None else int(mask.sum()))
+        return ppo_agents_loss(agents, batch, **kwargs)
+
+    monkeypatch.setattr(ppo_module, "ppo_agents_loss", recording_loss)
     summary = run(
         name,
         tmp_path,
@@ -73,10 +86,13 @@ def test_training_continues_through_divergence(tmp_path, name):
         tmp_path / "seed0" / "checkpoints" / f"ckpt_{frames:012d}.pt", weights_only=False
     )
     assert all(torch.isfinite(v).all() for v in state["agents"].values())
+    if name == "ppo":
+        epochs = 4  # ppo.yaml
+        assert sum(counted) == epochs * (frames - summary["unstable_episodes"])
     if name == "sac":
         size = int(state["buffer"]["size"])
         stored = {k: v[:size] for k, v in state["buffer"]["storage"].items()}
-        assert 0 < size < frames  # unstable transitions were left out
+        assert 0 < size == frames - summary["unstable_episodes"]  # unstable ones left out
         assert all(torch.isfinite(v).all() for v in stored.values())
 
 

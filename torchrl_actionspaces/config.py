@@ -1,8 +1,10 @@
 """Recipe configs: a YAML file of defaults plus `key=value` command-line overrides.
 
 Keys are dotted for nested sections (`logger.backend=wandb`). A value is parsed as YAML
-(`lr=1e-3`, `resume=true`, `controller_settings.bound=[1, 1, 1, 0.5, 0.5, 0.5]`) and must
-match the type of its default; sections whose default is an empty mapping
+(`resume=true`, `controller_settings.bound=[1, 1, 1, 0.5, 0.5, 0.5]`) with numbers as
+Python writes them (`1e-3`, `2.5E-4`, `1_000_000`, `.5`; YAML 1.1 alone reads `1e-3` as a
+string and `010` as octal 8) and must match the type of its default; an integral float
+fills an int key (`total_frames=1e6`). Sections whose default is an empty mapping
 (`controller_settings`, `env_settings`) accept any key, checked later by `make_env`.
 
 A config with a `profile` key (the recipes') is resolved for its task x controller x
@@ -13,21 +15,59 @@ algorithm cell (`torchrl_actionspaces.profiles`): yaml defaults < the profile's 
 from __future__ import annotations
 
 import copy
+import re
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.profiles import check_profile, profile_overrides
 
 Config = dict[str, Any]
 FREE_SECTIONS = ("controller_settings", "env_settings")
 
+_INT_TAG, _FLOAT_TAG = "tag:yaml.org,2002:int", "tag:yaml.org,2002:float"
+_DIGITS = r"[0-9](?:_?[0-9])*"
+_EXPONENT = rf"[eE][-+]?{_DIGITS}"
+_INT = re.compile(rf"^[-+]?{_DIGITS}$")
+_FLOAT = re.compile(
+    rf"^[-+]?(?:{_DIGITS}\.(?:{_DIGITS})?(?:{_EXPONENT})?|\.{_DIGITS}(?:{_EXPONENT})?"
+    rf"|{_DIGITS}{_EXPONENT}|\.(?:inf|Inf|INF))$|^\.(?:nan|NaN|NAN)$"
+)
+
+
+def _construct_float(loader: yaml.SafeLoader, node: yaml.ScalarNode) -> float:
+    """float() of the scalar; YAML's `.inf` / `-.inf` / `.nan` lose their dot first."""
+    text = loader.construct_scalar(node)
+    if text[-1].isalpha():
+        text = text.replace(".", "", 1)
+    return float(text)
+
+
+class _Loader(yaml.SafeLoader):
+    """YAML's safe loader with Python's number literals (int(), float()) for plain scalars."""
+
+
+_Loader.yaml_implicit_resolvers = {
+    first: [(tag, regexp) for tag, regexp in resolvers if tag not in (_INT_TAG, _FLOAT_TAG)]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_Loader.add_implicit_resolver(_INT_TAG, _INT, list("-+0123456789"))
+_Loader.add_implicit_resolver(_FLOAT_TAG, _FLOAT, list("-+.0123456789"))
+_Loader.add_constructor(_INT_TAG, lambda loader, node: int(loader.construct_scalar(node)))
+_Loader.add_constructor(_FLOAT_TAG, _construct_float)
+
+
+def parse_value(text: str) -> Any:
+    """A YAML value with Python's number literals: `1e-3` -> 0.001, `1_000_000` -> 1000000."""
+    return yaml.load(text, Loader=_Loader)
+
 
 def parse_seeds(text: str | int | list) -> list[int]:
     """Seeds as "0,1,2", a range "0-4", a mix ("0-2,7"), one integer or a list of them."""
     if isinstance(text, bool):
-        raise ValueError(f"seeds must be non-negative integers, got {text!r}")
+        raise InputError(f"seeds must be non-negative integers, got {text!r}")
     if isinstance(text, int):
         text = str(text)
     if isinstance(text, list):
@@ -38,9 +78,9 @@ def parse_seeds(text: str | int | list) -> list[int]:
             low, _, high = item.strip().partition("-")
             seeds += range(int(low), int(high or low) + 1)
     except ValueError:
-        raise ValueError(f'seeds must look like "0-4" or "0,3,7", got {text!r}') from None
+        raise InputError(f'seeds must look like "0-4" or "0,3,7", got {text!r}') from None
     if not seeds or min(seeds) < 0:
-        raise ValueError(f"seeds must be non-negative integers, got {text!r}")
+        raise InputError(f"seeds must be non-negative integers, got {text!r}")
     return sorted(set(seeds))
 
 
@@ -59,7 +99,7 @@ def load_config(
     profile's names are only checked.
     """
     with open(path) as f:
-        cfg = yaml.safe_load(f)
+        cfg = yaml.load(f, Loader=_Loader)
     explicit = apply_overrides(cfg, overrides)
     if "profile" not in cfg:
         return explicit
@@ -96,7 +136,7 @@ def _check_type(key: str, default: Any, value: Any) -> Any:
         return value
     if isinstance(default, bool):
         if not isinstance(value, bool):
-            raise ValueError(f"config key {key!r} takes true/false, got {value!r}")
+            raise InputError(f"config key {key!r} takes true/false, got {value!r}")
         return value
     if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
@@ -108,26 +148,27 @@ def _check_type(key: str, default: Any, value: Any) -> Any:
     if isinstance(default, int) and isinstance(value, float) and value.is_integer():
         return int(value)
     if not isinstance(value, type(default)) or isinstance(value, bool) != isinstance(default, bool):
-        raise ValueError(
-            f"config key {key!r} takes a {type(default).__name__}, got {value!r} "
-            f"({type(value).__name__})"
+        kind = type(default).__name__
+        raise InputError(
+            f"config key {key!r} takes {'an' if kind[0] in 'aeiou' else 'a'} {kind}, "
+            f"got {value!r} ({type(value).__name__})"
         )
     return value
 
 
 def apply_overrides(cfg: Config, overrides: list[str] | tuple[str, ...]) -> Config:
-    """A copy of `cfg` with `key=value` overrides applied; unknown keys raise ValueError."""
+    """A copy of `cfg` with `key=value` overrides applied; unknown keys raise InputError."""
     cfg = copy.deepcopy(cfg)
     for item in overrides:
         key, sep, raw = item.partition("=")
         if not sep or not key:
-            raise ValueError(f"override {item!r} is not of the form key=value")
-        _set(cfg, key, yaml.safe_load(raw) if raw else None)
+            raise InputError(f"override {item!r} is not of the form key=value")
+        _set(cfg, key, parse_value(raw) if raw else None)
     return cfg
 
 
 def _set(cfg: Config, key: str, value: Any) -> None:
-    """cfg[dotted key] = value, in place; unknown keys and wrong types raise ValueError."""
+    """cfg[dotted key] = value, in place; unknown keys and wrong types raise InputError."""
     *sections, leaf = key.split(".")
     node = cfg
     for part in sections:
@@ -135,5 +176,12 @@ def _set(cfg: Config, key: str, value: Any) -> None:
     if not isinstance(node, dict) or (
         leaf not in node and not (len(sections) == 1 and sections[0] in FREE_SECTIONS)
     ):
-        raise ValueError(f"unknown config key {key!r}; valid keys: {', '.join(_keys(cfg))}")
+        raise InputError(f"unknown config key {key!r}; valid keys: {', '.join(_keys(cfg))}")
     node[leaf] = _check_type(key, node[leaf], value) if leaf in node else value
+
+
+def check_positive(cfg: Config, *keys: str) -> None:
+    """InputError unless every `cfg[key]` is > 0 (budgets, sizes, intervals)."""
+    for key in keys:
+        if not cfg[key] > 0:
+            raise InputError(f"{key} must be positive, got {cfg[key]}")

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +26,8 @@ from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import step_mdp
 
 from torchrl_actionspaces.analysis import bootstrap_interval
+from torchrl_actionspaces.cli import run_cli
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.make import make_training_env
 from torchrl_actionspaces.policy import LoadedPolicy, Policy, load_policies
 
@@ -193,11 +194,11 @@ def evaluate(
     (an .mp4 path), the videos: `video` and its .gif, or with several seeds
     `<stem>_seed<k>.mp4` / `.gif`. Returns what eval.json holds."""
     if episodes < 1:
-        raise ValueError(f"episodes must be positive, got {episodes}")
+        raise InputError(f"episodes must be positive, got {episodes}")
     if video is not None and Path(video).suffix != ".mp4":
-        raise ValueError(f"video must be an .mp4 path, got {video}")
+        raise InputError(f"video must be an .mp4 path, got {video}")
     if video_episodes < 1:
-        raise ValueError(f"video_episodes must be positive, got {video_episodes}")
+        raise InputError(f"video_episodes must be positive, got {video_episodes}")
     run_dir = Path(run_dir)
     agents = load_policies(run_dir)
     results = []
@@ -265,4 +266,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_cli(main)

@@ -23,6 +23,7 @@ from torchrl_actionspaces.algorithms.ensemble import agent_slice, stack_agents
 from torchrl_actionspaces.algorithms.ppo import PPOAgents, make_ppo_actor_critic
 from torchrl_actionspaces.algorithms.sac import SACAgents, make_sac_networks, squashed_sample
 from torchrl_actionspaces.defaults import ALGORITHMS
+from torchrl_actionspaces.errors import MissingInputError
 from torchrl_actionspaces.make import make_training_env
 
 
@@ -108,7 +109,7 @@ def newest_checkpoint(checkpoint_dir: Path) -> dict[str, Any]:
             warnings.warn(
                 f"checkpoint {path} is unreadable ({error}); trying an older one", stacklevel=2
             )
-    raise FileNotFoundError(f"no readable checkpoint in {checkpoint_dir}")
+    raise MissingInputError(f"no readable checkpoint in {checkpoint_dir}")
 
 
 def _load_run(run_dir: Path) -> LoadedPolicy:
@@ -136,7 +137,7 @@ def load_policies(run_dir: str | Path) -> list[LoadedPolicy]:
         key=lambda p: int(p.name[4:]),
     )
     if not seeds:
-        raise FileNotFoundError(
+        raise MissingInputError(
             f"{run_dir} is not a run directory: no config.yaml in it nor in a seed<k>/ under it"
         )
     return [_load_run(p) for p in seeds]

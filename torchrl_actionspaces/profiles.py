@@ -32,6 +32,8 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
+from torchrl_actionspaces.errors import InputError
+
 PROFILES = ("paper", "released")
 Overrides = dict[str, Any]
 Cell = tuple[str, str, str]  # task, controller, algorithm
@@ -310,18 +312,18 @@ DIFFERENCES: dict[str, Difference] = {
 
 
 def check_profile(profile: str, released: Iterable[str] = (), paper: Iterable[str] = ()) -> None:
-    """Raise ValueError for an unknown profile or difference name, or a name in both."""
+    """Raise InputError for an unknown profile or difference name, or a name in both."""
     if profile not in PROFILES:
-        raise ValueError(f"unknown profile {profile!r}; valid profiles: {', '.join(PROFILES)}")
+        raise InputError(f"unknown profile {profile!r}; valid profiles: {', '.join(PROFILES)}")
     released, paper = tuple(released), tuple(paper)
     unknown = sorted(set(released + paper) - set(DIFFERENCES))
     if unknown:
-        raise ValueError(
+        raise InputError(
             f"unknown difference(s) {unknown}; valid differences: {', '.join(DIFFERENCES)}"
         )
     both = sorted(set(released) & set(paper))
     if both:
-        raise ValueError(f"difference(s) {both} are in both released= and paper=")
+        raise InputError(f"difference(s) {both} are in both released= and paper=")
 
 
 def difference_values(

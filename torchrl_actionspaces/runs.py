@@ -27,6 +27,8 @@ from tensordict import TensorDictBase
 from tqdm import tqdm
 
 from torchrl_actionspaces.algorithms.ensemble import PerAgent, agent_slice, stack_agents
+from torchrl_actionspaces.config import check_positive
+from torchrl_actionspaces.errors import InputError, MissingInputError
 from torchrl_actionspaces.measure import EpisodeTracker
 
 LOGGER_BACKENDS = ("csv", "wandb", "none")
@@ -47,7 +49,7 @@ def make_logger(backend: str, output_dir: Path, exp_name: str, project: str):
         from torchrl.record.loggers import WandbLogger
 
         return WandbLogger(exp_name, offline=True, save_dir=str(output_dir), project=project)
-    raise ValueError(f"unknown logger.backend {backend!r}; valid: {', '.join(LOGGER_BACKENDS)}")
+    raise InputError(f"unknown logger.backend {backend!r}; valid: {', '.join(LOGGER_BACKENDS)}")
 
 
 def rng_state() -> dict[str, Any]:
@@ -113,19 +115,17 @@ class AgentRuns:
 
     def __init__(self, cfg: dict[str, Any], algorithm: str, seeds: list[int]) -> None:
         if cfg["logger"]["backend"] not in LOGGER_BACKENDS:
-            raise ValueError(
+            raise InputError(
                 f"unknown logger.backend {cfg['logger']['backend']!r}; "
                 f"valid: {', '.join(LOGGER_BACKENDS)}"
             )
-        for key in ("total_frames", "checkpoint_interval"):
-            if cfg[key] <= 0:
-                raise ValueError(f"{key} must be positive, got {cfg[key]}")
+        check_positive(cfg, "total_frames", "checkpoint_interval")
         self.cfg, self.algorithm, self.seeds = cfg, algorithm, list(seeds)
         self.num_agents = len(self.seeds)
         self.dir = Path(cfg["output_dir"])
         self.seed_dirs = [self.dir / f"seed{seed}" for seed in self.seeds]
         if cfg["resume"] and not self._common_frames():
-            raise FileNotFoundError(
+            raise MissingInputError(
                 f"resume=true but {', '.join(str(d / 'checkpoints') for d in self.seed_dirs)} "
                 "hold no checkpoint of a frame count common to all seeds"
             )
@@ -235,7 +235,7 @@ class AgentRuns:
             else:
                 break
         else:
-            raise FileNotFoundError(
+            raise MissingInputError(
                 f"no frame count with a readable checkpoint for every seed in {self.dir}"
             )
         for name, component in components.items():

@@ -16,6 +16,7 @@ from typing import Any
 
 from torchrl.envs import TransformedEnv
 
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.evaluate import evaluation_env, run_episodes, write_video
 from torchrl_actionspaces.policy import Policy
 from torchrl_actionspaces.runs import AgentRuns, rng_state, set_rng_state
@@ -42,7 +43,7 @@ class TrainingVideo:
     ) -> None:
         self.interval = cfg.get("video_interval", 0)
         if not isinstance(self.interval, int) or self.interval < 0:
-            raise ValueError(f"video_interval must be a non-negative integer, got {self.interval}")
+            raise InputError(f"video_interval must be a non-negative integer, got {self.interval}")
         self.cfg, self.algorithm, self.run, self.agents, self.env = cfg, algorithm, run, agents, env
         self._recorded = run.frames // self.interval if self.interval else 0
         self._envs: dict[int, TransformedEnv] = {}

@@ -30,6 +30,7 @@ from torch import Tensor, nn
 from torchrl.data import TensorSpec
 from torchrl.modules import MLP, IndependentNormal, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value.functional import generalized_advantage_estimate
 
 from torchrl_actionspaces.algorithms.ensemble import AgentGenerators, StackedMLP, per_agent
 
@@ -176,6 +177,47 @@ class PPOAgentsPolicy(TensorDictModuleBase):
         return tensordict.set("action", action.reshape(obs.shape[0], -1)).set(
             "action_log_prob", log_prob.reshape(-1)
         )
+
+
+def agents_advantages(
+    agents: PPOAgents,
+    batch: TensorDictBase,
+    *,
+    gamma: float,
+    lmbda: float,
+    timeout_terminal: bool = True,
+) -> dict[str, Tensor]:
+    """GAE for each env row of a collected batch [K n, T] (agent-major rows), with each
+    agent's own value network: delta_t = r_t + gamma V(s'_t) (1 - terminated_t) - V(s_t),
+    A_t = delta_t + gamma lambda (1 - done_t) A_t+1 (TorchRL's generalized_advantage_estimate),
+    terminated = done when `timeout_terminal` (a time-limit end is not bootstrapped).
+    Returns the loss inputs per agent, [K, n T, ...]: observation, action,
+    action_log_prob, advantage, state_value (V before the update), value_target."""
+    num_agents = agents.num_agents
+    with torch.no_grad():
+        obs = batch["observation"].reshape(num_agents, -1, batch["observation"].shape[-1])
+        next_obs = batch["next", "observation"].reshape(obs.shape)
+        value = agents.value(obs).reshape(*batch.shape, 1)
+        next_value = agents.value(next_obs).reshape(*batch.shape, 1)
+        done = batch["next", "done"]
+        terminated = done if timeout_terminal else batch["next", "terminated"]
+        advantage, value_target = generalized_advantage_estimate(
+            gamma,
+            lmbda,
+            value,
+            next_value,
+            batch["next", "reward"],
+            done=done,
+            terminated=terminated,
+        )
+    return {
+        "observation": obs,
+        "action": batch["action"].reshape(num_agents, -1, batch["action"].shape[-1]),
+        "action_log_prob": batch["action_log_prob"].reshape(num_agents, -1),
+        "advantage": advantage.reshape(num_agents, -1),
+        "state_value": value.reshape(num_agents, -1),
+        "value_target": value_target.reshape(num_agents, -1),
+    }
 
 
 def _mean(x: Tensor, mask: Tensor | None) -> Tensor:

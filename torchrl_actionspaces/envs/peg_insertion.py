@@ -44,6 +44,7 @@ import mujoco
 import numpy as np
 
 from torchrl_actionspaces.envs.base import ArmTaskEnv
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.robot import JOINT_LIMIT_RAD, NUM_JOINTS, robot_model, scene_model
 from torchrl_actionspaces.rotations import mat_to_quat, relative_rotvec, rotvec_to_mat
 
@@ -211,13 +212,13 @@ class PegInsertionEnv(ArmTaskEnv):
         **kwargs,
     ) -> None:
         if not 0 < hole_clearance_m < HOLE_WALL_OUTER_RADIUS_M - PEG_RADIUS_M:
-            raise ValueError(f"hole_clearance_m must be in (0, 0.043) m, got {hole_clearance_m}")
+            raise InputError(f"hole_clearance_m must be in (0, 0.043) m, got {hole_clearance_m}")
         for name, value, valid in (
             ("hole_rotation", hole_rotation, HOLE_ROTATIONS),
             ("observation_frame", observation_frame, OBSERVATION_FRAMES),
         ):
             if value not in valid:
-                raise ValueError(f"unknown {name} {value!r}; valid: {', '.join(valid)}")
+                raise InputError(f"unknown {name} {value!r}; valid: {', '.join(valid)}")
         self.hole_clearance_m = float(hole_clearance_m)
         self.hole_rotation = hole_rotation
         self.observe_joints = bool(observe_joints)
