@@ -329,18 +329,19 @@ def test_compiled_impedance_law_equals_the_matrix_formula():
     setpoint = ctrl.setpoint(rng.uniform(-1, 1, (8, 6)), state)
     setpoint = (setpoint[0], setpoint[1], rng.uniform(-0.5, 0.5, (8, 6)))
     K, B, b = ctrl.stiffness, ctrl.damping_gain, ctrl.null_damping_s
+    K_rows, B_rows = np.tile(K, (8, 1)), np.tile(B, (8, 1))
     e = np.concatenate(
         [setpoint[0] - state.x, mat_to_rotvec(setpoint[1] @ state.R.transpose(0, 2, 1))], 1
     )
     qdd = np.empty((8, 7))
-    task_acceleration(state.J, qdot, state.x, state.R, *setpoint, K, B, 1e-6, b, qdd)
+    task_acceleration(state.J, qdot, state.x, state.R, *setpoint, K_rows, B_rows, 1e-6, b, qdd)
     expected = reference_task_acceleration(state.J, qdot, e, setpoint[2], K, B, b, 0.0)
     np.testing.assert_allclose(qdd, expected, atol=1e-9 * np.abs(expected).max())
     assert np.abs(expected).max() > 0.1
 
     J = state.J.copy()
     J[:, 5] = J[:, 4]  # rank 5: J J^T singular
-    task_acceleration(J, qdot, state.x, state.R, *setpoint, K, B, 1e-6, b, qdd)
+    task_acceleration(J, qdot, state.x, state.R, *setpoint, K_rows, B_rows, 1e-6, b, qdd)
     expected = reference_task_acceleration(J, qdot, e, setpoint[2], K, B, b, 1e-6)
     assert np.isfinite(qdd).all()
     np.testing.assert_allclose(qdd, expected, rtol=1e-6, atol=1e-6 * np.abs(expected).max())

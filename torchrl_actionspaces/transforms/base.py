@@ -1,4 +1,4 @@
-"""What the four controllers share: the robot model, the substep loop, the action spec.
+"""What the controllers share: the robot model, the substep loop, the action spec.
 
 A controller is a TorchRL `Transform` placed closest to the base env. One policy
 action at time t_k becomes a setpoint, computed once from the action and the state at
@@ -40,7 +40,9 @@ from torchrl_actionspaces.robot import (
     robot_model,
     subtree_mass,
 )
+from torchrl_actionspaces.rotations import rotvec_to_mat
 
+FRAMES = ("world", "tool")
 _STAGE_POS = int(mujoco.mjtStage.mjSTAGE_POS)
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 
@@ -215,10 +217,14 @@ class ControllerTransform(Transform):
             hinge_jacobian(xaxis[:n], xanchor[:n], state.x, state.J)
         return state
 
+    def discrete_mass_matrix(self, state: RobotState) -> np.ndarray:
+        """H + dt D (kg m^2): the inertia an Euler step sees, its joint damping D implicit."""
+        return state.H + self._dt_damping
+
     def inverse_dynamics(self, state: RobotState, qdd: np.ndarray) -> np.ndarray:
         """ID(qdd) = (H + dt D) qdd + C + G + D qdot: the torque that produces joint
         acceleration qdd over the next Euler step, whose joint damping D is implicit."""
-        H_discrete = state.H + self._dt_damping
+        H_discrete = self.discrete_mass_matrix(state)
         return (H_discrete @ qdd[..., None])[..., 0] + state.bias + self.damping * state.qdot
 
     def torque(
@@ -357,3 +363,80 @@ class JointSetpointController(ControllerTransform):
         else:
             qd_des = np.zeros_like(q_des)
         return q_des, qd_des
+
+
+class PoseSetpointController(ControllerTransform):
+    """Shared by the task-space controllers: a tool-site pose (and velocity) setpoint.
+
+        x_des = x(t_k) + s_p a[0:3]          (world frame; "tool": R(t_k) s_p a[0:3])
+        R_des = Exp(s_r a[3:6]) R(t_k)
+        xd_des = 0                           (or (s_p a[6:9], s_r a[9:12]) per second)
+
+    The pose part of the action comes first (`pose_dim` numbers: 6, or 12 with velocity
+    setpoints); a subclass may append `extra_dim` numbers of its own.
+
+    Args:
+        position_scale_m: s_p (m per unit action); default the task's (0.3 peg
+            insertion, 0.9 otherwise).
+        rotation_scale_rad: s_r (rad per unit action); default the task's (0.1 peg
+            insertion, 0.3 otherwise).
+        position_frame: "world" or "tool" (the site frame at t_k); default the task's.
+        velocity_setpoints: the action also carries xd_des.
+    """
+
+    def __init__(
+        self,
+        *,
+        position_scale_m: float | None,
+        rotation_scale_rad: float | None,
+        position_frame: str | None,
+        velocity_setpoints: bool,
+        bound: float | np.ndarray,
+        needs: frozenset[str],
+        mass_scale: float,
+        substeps: int,
+        extra_dim: int = 0,
+    ) -> None:
+        self.pose_dim = 12 if velocity_setpoints else 6
+        super().__init__(
+            action_dim=self.pose_dim + extra_dim,
+            bound=bound,
+            needs=needs,
+            mass_scale=mass_scale,
+            substeps=substeps,
+        )
+        if position_frame is not None and position_frame not in FRAMES:
+            raise ValueError(f"position_frame must be one of {FRAMES}, got {position_frame!r}")
+        self._scales = (position_scale_m, rotation_scale_rad, position_frame)
+        self.position_scale_m = 0.9 if position_scale_m is None else float(position_scale_m)
+        self.rotation_scale_rad = 0.3 if rotation_scale_rad is None else float(rotation_scale_rad)
+        self.position_frame = "world" if position_frame is None else position_frame
+        self.velocity_setpoints = velocity_setpoints
+
+    def configure_for_task(self, env: ArmTaskEnv) -> None:
+        position, rotation, frame = self._scales
+        task_position, task_rotation, task_frame = env.impedance_scales
+        self.position_scale_m = task_position if position is None else position
+        self.rotation_scale_rad = task_rotation if rotation is None else rotation
+        self.position_frame = task_frame if frame is None else frame
+
+    def pose_setpoint(
+        self, action: np.ndarray, state: RobotState
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x_des (N, 3), R_des (N, 3, 3), xd_des (N, 6)) from the pose part of `action`."""
+        delta = self.position_scale_m * action[:, 0:3]
+        if self.position_frame == "tool":
+            delta = np.einsum("nij,nj->ni", state.R, delta)
+        x_des = state.x + delta
+        R_des = rotvec_to_mat(self.rotation_scale_rad * action[:, 3:6]) @ state.R
+        if self.velocity_setpoints:
+            xd_des = np.concatenate(
+                [self.position_scale_m * action[:, 6:9], self.rotation_scale_rad * action[:, 9:12]],
+                axis=1,
+            )
+        else:
+            xd_des = np.zeros((action.shape[0], 6))
+        return x_des, R_des, xd_des
+
+    def setpoint(self, action: np.ndarray, state: RobotState) -> tuple[np.ndarray, ...]:
+        return self.pose_setpoint(action, state)

@@ -25,14 +25,11 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from torchrl_actionspaces.envs.base import ArmTaskEnv
-from torchrl_actionspaces.rotations import log_relative, rotvec_to_mat
-from torchrl_actionspaces.transforms.base import ControllerTransform, RobotState
-
-FRAMES = ("world", "tool")
+from torchrl_actionspaces.rotations import log_relative
+from torchrl_actionspaces.transforms.base import PoseSetpointController, RobotState
 
 
-class ImpedanceController(ControllerTransform):
+class ImpedanceController(PoseSetpointController):
     """Policy action -> tool-site pose delta, tracked by a critically damped impedance.
 
     Args:
@@ -63,18 +60,15 @@ class ImpedanceController(ControllerTransform):
         substeps: int = 10,
     ) -> None:
         super().__init__(
-            action_dim=12 if velocity_setpoints else 6,
+            position_scale_m=position_scale_m,
+            rotation_scale_rad=rotation_scale_rad,
+            position_frame=position_frame,
+            velocity_setpoints=velocity_setpoints,
             bound=bound,
             needs=frozenset({"mass_matrix", "bias", "jacobian"}),
             mass_scale=mass_scale,
             substeps=substeps,
         )
-        if position_frame is not None and position_frame not in FRAMES:
-            raise ValueError(f"position_frame must be one of {FRAMES}, got {position_frame!r}")
-        self._scales = (position_scale_m, rotation_scale_rad, position_frame)
-        self.position_scale_m = 0.9 if position_scale_m is None else float(position_scale_m)
-        self.rotation_scale_rad = 0.3 if rotation_scale_rad is None else float(rotation_scale_rad)
-        self.position_frame = "world" if position_frame is None else position_frame
         self.stiffness = np.broadcast_to(np.asarray(stiffness, dtype=float), (6,)).copy()
         self.damping_gain = (
             2 * np.sqrt(self.stiffness)
@@ -83,38 +77,32 @@ class ImpedanceController(ControllerTransform):
         )
         self.null_damping_s = float(null_damping_s)
         self.pinv_damping = float(pinv_damping)
-        self.velocity_setpoints = velocity_setpoints
-
-    def configure_for_task(self, env: ArmTaskEnv) -> None:
-        position, rotation, frame = self._scales
-        task_position, task_rotation, task_frame = env.impedance_scales
-        self.position_scale_m = task_position if position is None else position
-        self.rotation_scale_rad = task_rotation if rotation is None else rotation
-        self.position_frame = task_frame if frame is None else frame
-
-    def setpoint(self, action: np.ndarray, state: RobotState) -> tuple[np.ndarray, ...]:
-        delta = self.position_scale_m * action[:, 0:3]
-        if self.position_frame == "tool":
-            delta = np.einsum("nij,nj->ni", state.R, delta)
-        x_des = state.x + delta
-        R_des = rotvec_to_mat(self.rotation_scale_rad * action[:, 3:6]) @ state.R
-        if self.velocity_setpoints:
-            xd_des = np.concatenate(
-                [self.position_scale_m * action[:, 6:9], self.rotation_scale_rad * action[:, 9:12]],
-                axis=1,
-            )
-        else:
-            xd_des = np.zeros((action.shape[0], 6))
-        return x_des, R_des, xd_des
 
     def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
-        x_des, R_des, xd_des = setpoint
-        qdd = np.empty_like(state.qdot)
-        task_acceleration(
-            state.J, state.qdot, state.x, state.R, x_des, R_des, xd_des,
-            self.stiffness, self.damping_gain, self.pinv_damping, self.null_damping_s, qdd,
-        )  # fmt: skip
+        n = state.q.shape[0]
+        K = np.broadcast_to(self.stiffness, (n, 6))
+        B = np.broadcast_to(self.damping_gain, (n, 6))
+        qdd = impedance_acceleration(state, setpoint, K, B, self.pinv_damping, self.null_damping_s)
         return self.inverse_dynamics(state, qdd)
+
+
+def impedance_acceleration(
+    state: RobotState,
+    setpoint: tuple[np.ndarray, np.ndarray, np.ndarray],
+    K: np.ndarray,
+    B: np.ndarray,
+    pinv_damping: float,
+    null_damping_s: float,
+) -> np.ndarray:
+    """qdd* (rad/s^2, (N, 7)) of the impedance law for the pose setpoint
+    (x_des, R_des, xd_des), with per-env gains K (s^-2) and B (s^-1), each (N, 6)."""
+    x_des, R_des, xd_des = setpoint
+    qdd = np.empty_like(state.qdot)
+    task_acceleration(
+        state.J, state.qdot, state.x, state.R, x_des, R_des, xd_des,
+        K, B, pinv_damping, null_damping_s, qdd,
+    )  # fmt: skip
+    return qdd
 
 
 @numba.njit(cache=True)
@@ -132,7 +120,8 @@ def task_acceleration(
     null_damping: float,
     qdd: np.ndarray,
 ) -> None:
-    """qdd* = J+ (K e + B (xd_des - J qdot)) - (I - J# J) B_null qdot, each env (row):
+    """qdd* = J+ (K e + B (xd_des - J qdot)) - (I - J# J) B_null qdot, each env (row n,
+    its gains K[n], B[n]):
 
     e = (x_des - x, rotvec(R_des R^T)); with A = J J^T, J+ y = J^T (A + 1e-6 I)^-1 y and
     (I - J# J) qdot = qdot - J^T A^-1 J qdot, so qdd* = J^T (y1 + B_null y2) - B_null qdot
@@ -149,7 +138,7 @@ def task_acceleration(
             e[r] = x_des[n, r] - x[n, r]
         log_relative(R_des[n], R[n], e[3:])
         for r in range(6):
-            xdd[r] = K[r] * e[r] + B[r] * (xd_des[n, r] - xd[r])
+            xdd[r] = K[n, r] * e[r] + B[n, r] * (xd_des[n, r] - xd[r])
         for r in range(6):
             for c in range(6):
                 A[r, c] = dot(Jn[r], Jn[c])
@@ -179,8 +168,19 @@ def dot(a: np.ndarray, b: np.ndarray) -> float:
 def cholesky_solve(A: np.ndarray, b: np.ndarray, out: np.ndarray) -> bool:
     """Solve A out = b for symmetric positive definite A (A = L L^T); False, with out
     untouched, if A is not positive definite."""
+    L = np.empty(A.shape)
+    if not cholesky_factor(A, L):
+        return False
+    cholesky_substitute(L, b, out)
+    return True
+
+
+@numba.njit(cache=True)
+def cholesky_factor(A: np.ndarray, L: np.ndarray) -> bool:
+    """L (lower triangular, zeros above) with A = L L^T, from A's lower triangle; False
+    if A is not positive definite."""
     size = A.shape[0]
-    L = np.zeros((size, size))
+    L[:] = 0.0
     for i in range(size):
         for j in range(i + 1):
             s = A[i, j]
@@ -192,6 +192,13 @@ def cholesky_solve(A: np.ndarray, b: np.ndarray, out: np.ndarray) -> bool:
                 L[i, i] = np.sqrt(s)
             else:
                 L[i, j] = s / L[j, j]
+    return True
+
+
+@numba.njit(cache=True)
+def cholesky_substitute(L: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """out = (L L^T)^-1 b by forward then back substitution."""
+    size = L.shape[0]
     y = np.empty(size)
     for i in range(size):
         s = b[i]
@@ -203,4 +210,3 @@ def cholesky_solve(A: np.ndarray, b: np.ndarray, out: np.ndarray) -> bool:
         for k in range(i + 1, size):
             s -= L[k, i] * out[k]
         out[i] = s / L[i, i]
-    return True
