@@ -1,16 +1,21 @@
-"""The four action spaces, as TorchRL transforms placed closest to the base env."""
+"""The action spaces, as TorchRL transforms placed closest to the base env: the paper's
+four, then operational-space control and variable impedance."""
 
 from torchrl_actionspaces.transforms.base import ControllerTransform, RobotState
 from torchrl_actionspaces.transforms.impedance import ImpedanceController
 from torchrl_actionspaces.transforms.inverse_dynamics import InverseDynamicsController
 from torchrl_actionspaces.transforms.joint_pd import JointPDController
+from torchrl_actionspaces.transforms.osc import OperationalSpaceController
 from torchrl_actionspaces.transforms.torque import TorqueController
+from torchrl_actionspaces.transforms.variable_impedance import VariableImpedanceController
 
 CONTROLLERS: dict[str, type[ControllerTransform]] = {
     "torque": TorqueController,
     "joint_pd": JointPDController,
     "inverse_dynamics": InverseDynamicsController,
     "impedance": ImpedanceController,
+    "osc": OperationalSpaceController,
+    "variable_impedance": VariableImpedanceController,
 }
 
 __all__ = [
@@ -19,6 +24,8 @@ __all__ = [
     "ImpedanceController",
     "InverseDynamicsController",
     "JointPDController",
+    "OperationalSpaceController",
     "RobotState",
     "TorqueController",
+    "VariableImpedanceController",
 ]
