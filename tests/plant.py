@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import itertools
+
 import mujoco
 import numpy as np
 
 from torchrl_actionspaces.robot import robot_model
 from torchrl_actionspaces.transforms import ControllerTransform
+
+SAC_BOUND = np.array([1.67] * 3 + [0.6] * 3)  # the task-space controllers' SAC bound
 
 
 class FreeSpacePlant:
@@ -63,3 +67,24 @@ def drive(
             out["x"].append(x)
             out["R"].append(R)
     return {k: np.array(v) for k, v in out.items()}
+
+
+def approach_to_stretched_pose_torque(
+    ctrl: ControllerTransform, extra_action: np.ndarray | None = None
+) -> list[float]:
+    """Largest |u| / limit over the 64 bang-bang pose actions at the SAC bound (then
+    `extra_action`), at rest at
+    q = eps (0, 1, 0, -1, 0, 1, 0) for eps from 0.3 rad to 0 (the stretched pose)."""
+    signs = np.array(list(itertools.product([-1.0, 1.0], repeat=6)))
+    n = len(signs)
+    ctrl.bind("peg", gravity=True, num_envs=n)
+    action = signs * SAC_BOUND
+    if extra_action is not None:
+        action = np.concatenate([action, np.tile(extra_action, (n, 1))], 1)
+    worst = []
+    for eps in (0.3, 0.1, 0.03, 0.01, 0.003, 0.001, 0.0):
+        q, qdot = np.tile(eps * np.array([0, 1, 0, -1, 0, 1, 0.0]), (n, 1)), np.zeros((n, 7))
+        raw = ctrl.control(ctrl.setpoint_from(action, q, qdot), ctrl.robot_state(q, qdot))
+        assert np.isfinite(raw).all()
+        worst.append(float((np.abs(raw) / ctrl.torque_limit_nm).max()))
+    return worst

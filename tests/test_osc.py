@@ -3,12 +3,10 @@
 The plant is the arm + tool alone (plant.FreeSpacePlant), Euler at 0.01 s as in the tasks.
 """
 
-import itertools
-
 import numpy as np
 import pytest
 import torch
-from plant import FreeSpacePlant, drive
+from plant import SAC_BOUND, FreeSpacePlant, approach_to_stretched_pose_torque, drive
 from tensordict import TensorDict
 
 from torchrl_actionspaces import make_env
@@ -17,7 +15,6 @@ from torchrl_actionspaces.transforms import ImpedanceController, OperationalSpac
 from torchrl_actionspaces.transforms.osc import task_torque
 
 DT = 0.01
-SAC_BOUND = np.array([1.67] * 3 + [0.6] * 3)
 # Three poses away from singularities whose task-space inertias differ: the apparent
 # mass along x (Lambda_xx) is 11.5, 6.1 and 14.3 kg.
 CONFIGURATIONS = [
@@ -153,24 +150,6 @@ def test_osc_torques_stay_bounded_at_a_singular_pose():
             torque = ctrl.torque(setpoint, plant.q, plant.qdot)
             assert (np.abs(torque) <= ctrl.torque_limit_nm).all()
             plant.step(torque)
-
-
-def approach_to_stretched_pose_torque(ctrl, extra_action=None) -> list[float]:
-    """Largest |u| / limit over the 64 bang-bang pose actions at the SAC bound, at rest at
-    q = eps (0, 1, 0, -1, 0, 1, 0) for eps from 0.3 rad to 0 (the stretched pose)."""
-    signs = np.array(list(itertools.product([-1.0, 1.0], repeat=6)))
-    n = len(signs)
-    ctrl.bind("peg", gravity=True, num_envs=n)
-    action = signs * SAC_BOUND
-    if extra_action is not None:
-        action = np.concatenate([action, np.tile(extra_action, (n, 1))], 1)
-    worst = []
-    for eps in (0.3, 0.1, 0.03, 0.01, 0.003, 0.001, 0.0):
-        q, qdot = np.tile(eps * np.array([0, 1, 0, -1, 0, 1, 0.0]), (n, 1)), np.zeros((n, 7))
-        raw = ctrl.control(ctrl.setpoint_from(action, q, qdot), ctrl.robot_state(q, qdot))
-        assert np.isfinite(raw).all()
-        worst.append(float((np.abs(raw) / ctrl.torque_limit_nm).max()))
-    return worst
 
 
 def test_damped_task_inertia_bounds_the_torque_approaching_the_singularity():

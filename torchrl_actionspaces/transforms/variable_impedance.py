@@ -1,8 +1,8 @@
 """Variable impedance in end-effector space (VICES, Martin-Martin et al., IROS 2019).
 
-The policy chooses the stiffness as well as the pose. Action (18 numbers; 24 with
+The policy chooses the stiffness as well as the pose. Action (12 numbers; 18 with
 velocity setpoints): the impedance controller's pose part a[0:6] (the same setpoint,
-scales and frames), then a_K = a[6:12] in [-1, 1], mapped on a log scale
+scales and frames), then the stiffness part a_K (the last 6) in [-1, 1], on a log scale
 
     K = K_min (K_max / K_min)^((a_K + 1) / 2)   (s^-2, per axis),   B = 2 sqrt(K) (s^-1)
 
@@ -19,10 +19,11 @@ geometric middle, so that a_K = 0 is the paper's impedance controller. robosuite
 the VICES implementation, maps [-1, 1] linearly onto kp in [0, 300] s^-2 with 5 cm and
 0.5 rad per unit action: at most 15 m/s^2 and 150 rad/s^2 per unit action. Here
 K_max with the hammering scales (0.9 m, 0.3 rad) gives 18 m/s^2 and 18 rad/s^2: the
-same reach in position; in rotation a tenth, since the wrist (40 N m) saturates
-already at the paper's gains. A log scale because a stiffness is a ratio: the policy's
-resolution is the same fraction of K across the range. sqrt(K_max) dt = 0.08 at the
-100 Hz substep, well inside the stable range of the discrete loop.
+same reach in position, an eighth of it in rotation. A log scale because a stiffness
+is a ratio: the policy's resolution is the same fraction of K across the range.
+sqrt(K_max) dt = 0.08 at the 100 Hz substep, well inside the stable range of the
+discrete loop. Near singularities the impedance law's torque grows with K (its J+
+damping is the paper's 1e-6); OSC's damped Lambda bounds it more tightly.
 """
 
 from __future__ import annotations
