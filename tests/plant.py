@@ -73,8 +73,8 @@ def approach_to_stretched_pose_torque(
     ctrl: ControllerTransform, extra_action: np.ndarray | None = None
 ) -> list[float]:
     """Largest |u| / limit over the 64 bang-bang pose actions at the SAC bound (then
-    `extra_action`), at rest at
-    q = eps (0, 1, 0, -1, 0, 1, 0) for eps from 0.3 rad to 0 (the stretched pose)."""
+    `extra_action`), at rest at q = eps (0, 1, 0, -1, 0, 1, 0), eps from 0.3 rad to 0
+    (the stretched pose), one value per eps."""
     signs = np.array(list(itertools.product([-1.0, 1.0], repeat=6)))
     n = len(signs)
     ctrl.bind("peg", gravity=True, num_envs=n)
