@@ -172,3 +172,16 @@ def test_curve_band_is_the_median_and_quartiles_over_seeds(tmp_path):
 def test_nothing_found_is_an_error(tmp_path):
     with pytest.raises(SystemExit):
         analysis.main([str(tmp_path), "--out", str(tmp_path / "out")])
+
+
+def test_extra_controllers_come_after_the_papers_four(tmp_path):
+    """Runs of the extra action spaces (OSC, variable impedance) are columns after the
+    paper's four, in that order, whatever order they were found in; labelled in table.md."""
+    for controller in ("variable_impedance", "torque", "osc", "impedance"):
+        write_run(tmp_path, "ppo", "hammer", controller, 0, learns_after(5))
+    runs, _ = find_runs([tmp_path])
+    table = make_table(runs)
+    assert table.controllers == ["impedance", "torque", "osc", "variable_impedance"]
+    header = next(line for line in analysis.table_markdown(table).splitlines() if "|" in line)
+    assert header.index("torque") < header.index("OSC") < header.index("variable impedance")
+    assert table.cells["ppo", "hammer", "osc"].median == 130_000

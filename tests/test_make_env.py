@@ -55,7 +55,7 @@ def test_bad_names_and_actions_raise_clear_errors():
     with pytest.raises(ValueError, match="valid tasks: .*hammer"):
         make_env("juggling", "impedance")
     with pytest.raises(ValueError, match="valid controllers: .*joint_pd"):
-        make_env("hammer", "osc")
+        make_env("hammer", "hybrid")
     with pytest.raises(ValueError, match="valid settings: .*mass_scale"):
         make_env("hammer", "impedance", stiffnes=3.0)
     env = make_env("hammer", "joint_pd", num_envs=3, seed=0)

@@ -29,6 +29,26 @@ def children(pid: int) -> list[int]:
     return [int(child) for child in text.split()]
 
 
+def test_default_controllers_are_the_papers_four_and_extras_run_when_asked(tmp_path, capsys):
+    """The sweep's default set is the paper's four; OSC and variable impedance are valid
+    --controllers and plan their own run directories."""
+    assert sweep.main(["--root", str(tmp_path), "--tasks", "hammer", "--algorithms", "ppo",
+                       "--seeds", "0", "--dry-run"]) == 0  # fmt: skip
+    planned = capsys.readouterr().out
+    for controller in sweep.CONTROLLER_ORDER:
+        assert f"ppo/hammer/{controller}/seed0" in planned
+    assert "controller=osc" not in planned and "controller=variable_impedance" not in planned
+    specs = sweep.plan(
+        tmp_path, ["hammer"], list(sweep.EXTRA_CONTROLLERS), ["ppo", "sac"], [0], {}, TINY
+    )
+    assert [s.name for s in specs] == [
+        "ppo/hammer/osc/seed0",
+        "ppo/hammer/variable_impedance/seed0",
+        "sac/hammer/osc/seed0",
+        "sac/hammer/variable_impedance/seed0",
+    ]
+
+
 def test_plan_layout_budgets_and_bad_overrides(tmp_path):
     """Run directories are ROOT/<algorithm>/<task>/<controller>/seed<k>; budgets come from
     --total-frames (one number or per algorithm) or else the recipe's config; overrides

@@ -3,9 +3,10 @@
     python -m torchrl_actionspaces.analysis runs/study --out runs/study/analysis
 
 Finds run directories (summary.json and/or episodes.csv) anywhere under the given paths
-and writes `table.md` and `table.tex` (rows algorithm x task, columns the four
-controllers; millions of environment steps to criterion: median over seeds, a 95%
-bootstrap interval of the median, the number of seeds) and `curves.png` / `curves.pdf`
+and writes `table.md` and `table.tex` (rows algorithm x task, columns the paper's four
+controllers, then OSC and variable impedance if found or asked for; millions of
+environment steps to criterion: median over seeds, a 95% bootstrap interval of the
+median, the number of seeds) and `curves.png` / `curves.pdf`
 (rolling task score against environment steps; median over seeds with an interquartile
 band; one legend for all panels). A run that never reached the criterion counts as
 +infinity; a cell whose median is infinite reads "not reached within N" (N: its smallest
@@ -33,7 +34,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 from torchrl_actionspaces.defaults import ALGORITHMS  # noqa: E402
 from torchrl_actionspaces.envs import TASKS  # noqa: E402
 from torchrl_actionspaces.measure import steps_to_criterion  # noqa: E402
-from torchrl_actionspaces.sweep import CONTROLLER_ORDER, parse_list, parse_seeds  # noqa: E402
+from torchrl_actionspaces.sweep import (  # noqa: E402
+    CONTROLLER_ORDER,
+    EXTRA_CONTROLLERS,
+    parse_list,
+    parse_seeds,
+)
 from torchrl_actionspaces.transforms import CONTROLLERS  # noqa: E402
 
 CONTROLLER_LABELS = {
@@ -41,10 +47,19 @@ CONTROLLER_LABELS = {
     "inverse_dynamics": "inverse dynamics",
     "joint_pd": "joint PD",
     "torque": "torque",
+    "osc": "OSC",
+    "variable_impedance": "variable impedance",
 }
 TASK_ORDER = ("peg_insertion", "hammer", "pushing")
 TASK_LABELS = {"peg_insertion": "peg insertion", "hammer": "hammering", "pushing": "pushing"}
-COLORS = {"impedance": "C0", "inverse_dynamics": "C1", "joint_pd": "C2", "torque": "C3"}
+COLORS = {
+    "impedance": "C0",
+    "inverse_dynamics": "C1",
+    "joint_pd": "C2",
+    "torque": "C3",
+    "osc": "C4",
+    "variable_impedance": "C5",
+}
 BOOTSTRAP_RESAMPLES = 10_000
 GRID_POINTS = 300
 
@@ -225,7 +240,7 @@ def make_table(
 
     algorithms = algorithms or found("algorithm", ALGORITHMS)
     tasks = tasks or found("task", TASK_ORDER)
-    controllers = controllers or found("controller", CONTROLLER_ORDER)
+    controllers = controllers or found("controller", CONTROLLER_ORDER + EXTRA_CONTROLLERS)
     seeds = seeds if seeds is not None else sorted({run.seed for run in runs})
     if not (algorithms and tasks and controllers):
         raise ValueError("no runs found and none expected")

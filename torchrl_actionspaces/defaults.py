@@ -34,6 +34,16 @@ def controller_defaults(controller: str, algorithm: str) -> dict[str, Any]:
         },
         ("impedance", "ppo"): {"bound": 1.0},
         ("impedance", "sac"): {"bound": [1.67, 1.67, 1.67, 0.6, 0.6, 0.6]},
+        # Not in the paper or the released code. Their pose part has the impedance
+        # controller's meaning (a pose delta per action, the task's scales) and so its
+        # bounds: the same reach for an untrained policy. Variable impedance's stiffness
+        # numbers are bounded by 1 for both algorithms (the controller appends it): the
+        # log map's domain, [K_min, K_max]; SAC's tanh covers it, PPO's std-1 Gaussian
+        # is clipped to it.
+        ("osc", "ppo"): {"bound": 1.0},
+        ("osc", "sac"): {"bound": [1.67, 1.67, 1.67, 0.6, 0.6, 0.6]},
+        ("variable_impedance", "ppo"): {"bound": 1.0},
+        ("variable_impedance", "sac"): {"bound": [1.67, 1.67, 1.67, 0.6, 0.6, 0.6]},
     }
     if (controller, algorithm) not in table:
         valid = sorted({c for c, _ in table})

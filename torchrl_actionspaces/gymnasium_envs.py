@@ -28,6 +28,8 @@ CONTROLLER_NAMES = {
     "joint_pd": "JointPD",
     "inverse_dynamics": "InverseDynamics",
     "impedance": "Impedance",
+    "osc": "OSC",
+    "variable_impedance": "VariableImpedance",
 }
 
 

@@ -40,6 +40,9 @@ from torchrl_actionspaces.transforms import CONTROLLERS
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 # The paper's order (its table's columns); the sweep starts the costliest first.
 CONTROLLER_ORDER = ("impedance", "inverse_dynamics", "joint_pd", "torque")
+# Action spaces from later work, outside the paper's study: run when asked for
+# (--controllers), placed after the paper's four.
+EXTRA_CONTROLLERS = ("osc", "variable_impedance")
 LOG_NAME = "run.log"
 # Keys the sweep sets itself; an override of one of them would break the layout.
 RESERVED_KEYS = ("task", "controller", "seed", "total_frames", "output_dir", "resume")
@@ -361,7 +364,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("overrides", nargs="*", metavar="key=value", help="passed to every run")
     parser.add_argument("--root", type=Path, default=Path("runs/study"), help="run directories")
     parser.add_argument("--tasks", default=",".join(TASKS))
-    parser.add_argument("--controllers", default=",".join(CONTROLLER_ORDER))
+    parser.add_argument(
+        "--controllers",
+        default=",".join(CONTROLLER_ORDER),
+        help=f"the paper's four by default; also {', '.join(EXTRA_CONTROLLERS)}",
+    )
     parser.add_argument("--algorithms", default=",".join(ALGORITHMS))
     parser.add_argument("--seeds", default="0-4", help='"0,1,2" or "0-4"')
     parser.add_argument(
