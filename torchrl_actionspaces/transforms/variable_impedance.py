@@ -11,7 +11,9 @@ and held with the setpoint over the substeps. The gains go through the impedance
 through operational-space control (`law="osc"`, `OperationalSpaceController`); either
 way K is a gain on acceleration and the response e'' = -K e - B e' is critically damped.
 An external force F at the site then settles at K e = -Lambda^-1 F (Lambda the
-task-space inertia): the realised stiffness is the commanded one, Lambda K in N/m.
+task-space inertia): the realised stiffness is the commanded one, Lambda K in N/m. (Through
+the impedance law the force also keeps the joints drifting in J's null space, which that
+law only damps; through OSC the arm comes to rest.)
 
 Ranges: K_min = (0.2, 0.2, 0.2, 0.6, 0.6, 0.6), K_max = (20, 20, 20, 60, 60, 60) s^-2,
 a factor of 10 either side of the paper's fixed K = (2, 2, 2, 6, 6, 6) at their
