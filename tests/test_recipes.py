@@ -94,5 +94,5 @@ def test_bad_config_is_rejected_before_any_work(tmp_path):
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
         run("ppo", tmp_path / "empty", "resume=true")
     with pytest.raises(ValueError, match="valid controllers"):
-        run("ppo", tmp_path, "controller=osc")
+        run("ppo", tmp_path, "controller=hybrid")
     assert not (tmp_path / "summary.json").exists()
