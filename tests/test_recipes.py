@@ -118,7 +118,7 @@ def test_bad_config_is_rejected_before_any_work(tmp_path):
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
         run("ppo", tmp_path / "empty", "resume=true")
     with pytest.raises(ValueError, match="valid controllers"):
-        run("ppo", tmp_path, "controller=osc")
+        run("ppo", tmp_path, "controller=hybrid")
     with pytest.raises(ValueError, match="seeds must look like"):
         run("ppo", tmp_path, "seeds=zero")
     assert not list(tmp_path.glob("**/summary.json"))

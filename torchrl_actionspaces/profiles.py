@@ -24,6 +24,11 @@ task's environment options from its released configs (they are shared by every
 controller of a task), the pushing SAC reward scale and budget of the one released
 pushing SAC config (joint PD), and the project's SAC budget on peg insertion (no
 released figure). `RELEASED_CONFIGS` lists the cells that have a config.
+
+The later action spaces (`osc`, `variable_impedance`) have no released values: the
+released code had neither. `profile=released` gives them the rows that belong to the
+task and algorithm (learning rate, observation, physics, budget) and nothing of a
+controller's own.
 """
 
 from __future__ import annotations

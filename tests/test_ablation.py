@@ -1,0 +1,25 @@
+"""The ablation table and curves from settings' run directories with known answers."""
+
+from test_analysis import STEP, learns_after, png_size, write_run
+
+from torchrl_actionspaces.ablation import load_settings, main, table_markdown
+
+
+def test_table_rows_per_setting_entries_per_seed(tmp_path, capsys):
+    """A row per setting in --order; per controller each seed's steps to criterion in
+    millions, or * with the final rolling score and the budget (or the steps so far)."""
+    for seed, k in ((0, 10), (1, 20)):
+        write_run(tmp_path / "lr", "ppo", "hammer", "impedance", seed, learns_after(k))
+    write_run(tmp_path / "lr", "ppo", "hammer", "torque", 0, [0.5] * 40)
+    write_run(tmp_path / "paper", "ppo", "hammer", "impedance", 0, [0.2] * 30, complete=False)
+    assert main([str(tmp_path), "--out", str(tmp_path / "out"), "--order", "paper,lr"]) == 0
+    table = (tmp_path / "out" / "table.md").read_text()
+    rows = [line for line in table.splitlines() if line.startswith("| ")]
+    assert rows[0] == "| setting | impedance | torque |"
+    assert rows[1] == "| paper | * (0.20 at 0.3M so far) |  |"
+    reached = [(k + 8) * STEP / 1e6 for k in (10, 20)]
+    assert rows[2] == f"| lr | {reached[0]:.2f}, {reached[1]:.2f} | * (0.50 at 0.5M) |"
+    assert png_size(tmp_path / "out" / "curves.png")[0] > 400
+    assert list(load_settings(tmp_path)) == ["lr", "paper"]  # default: alphabetical
+    assert "### PPO, hammering" in table_markdown(load_settings(tmp_path))
+    assert "wrote" in capsys.readouterr().out

@@ -1,0 +1,164 @@
+"""The ablation's table and curves: one setting per subdirectory of a root.
+
+    python -m torchrl_actionspaces.ablation docs/results/ablation/runs \
+        --out docs/results/ablation
+
+ROOT/<setting>/ holds a sweep's run directories (any layout the analysis finds). For each
+algorithm x task found, `table.md` has a row per setting and a column per controller:
+each seed's steps to criterion in millions, or, for a seed that did not reach it, "*"
+with its final rolling score (and its budget, or the steps done if it is still
+running); `curves.png` / `curves.pdf` plot each setting's median rolling score over
+seeds against environment steps, one panel per algorithm x task x controller.
+Settings are ordered as `--order` lists them (default: alphabetical).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from torchrl_actionspaces.analysis import (
+    CONTROLLER_LABELS,
+    GRID_POINTS,
+    TASK_LABELS,
+    TASK_ORDER,
+    RunResult,
+    curve_band,
+    find_runs,
+    plt,
+)
+from torchrl_actionspaces.cli import run_cli
+from torchrl_actionspaces.defaults import ALGORITHMS
+from torchrl_actionspaces.errors import MissingInputError
+from torchrl_actionspaces.sweep import CONTROLLER_ORDER, EXTRA_CONTROLLERS
+
+
+def load_settings(root: Path, order: list[str] | None = None) -> dict[str, list[RunResult]]:
+    """{setting: its runs} for the subdirectories of `root` that hold runs."""
+    if not root.is_dir():
+        raise MissingInputError(f"{root} is not a directory")
+    found = {p.name: find_runs([p])[0] for p in sorted(root.iterdir()) if p.is_dir()}
+    found = {name: runs for name, runs in found.items() if runs}
+    if not found:
+        raise MissingInputError(f"no runs under {root}")
+    names = [n for n in (order or []) if n in found] + [n for n in found if n not in (order or [])]
+    return {name: found[name] for name in names}
+
+
+def seed_text(run: RunResult) -> str:
+    """Millions of steps to criterion, or "*" with the final rolling score."""
+    if run.steps_to_criterion is not None:
+        return f"{run.steps_to_criterion / 1e6:.2f}"
+    _, rolling = run.rolling()
+    score = f"{rolling[-1]:.2f}" if len(rolling) else "-"
+    where = f"{run.budget / 1e6:.2g}M" if run.complete else f"{run.frames / 1e6:.2g}M so far"
+    return f"* ({score} at {where})"
+
+
+def of(runs: list[RunResult], algorithm: str, task: str, controller: str) -> list[RunResult]:
+    """The runs of one cell, by seed."""
+    cell = (algorithm, task, controller)
+    return sorted(
+        (r for r in runs if (r.algorithm, r.task, r.controller) == cell), key=lambda r: r.seed
+    )
+
+
+def cells(settings: dict[str, list[RunResult]]) -> list[tuple[str, str, list[str]]]:
+    """(algorithm, task, controllers) found, in the paper's order."""
+    runs = [run for group in settings.values() for run in group]
+    out = []
+    for algorithm in ALGORITHMS:
+        for task in TASK_ORDER:
+            present = {r.controller for r in runs if (r.algorithm, r.task) == (algorithm, task)}
+            controllers = [c for c in CONTROLLER_ORDER + EXTRA_CONTROLLERS if c in present]
+            if controllers:
+                out.append((algorithm, task, controllers))
+    return out
+
+
+def table_markdown(settings: dict[str, list[RunResult]]) -> str:
+    lines = [
+        "Millions of environment steps to the criterion, one entry per seed (seed order); "
+        "`*`: not reached, with the final rolling score and the budget.",
+        "",
+    ]
+    for algorithm, task, controllers in cells(settings):
+        lines += [f"### {algorithm.upper()}, {TASK_LABELS[task]}", ""]
+        lines.append(
+            "| setting | " + " | ".join(CONTROLLER_LABELS.get(c, c) for c in controllers) + " |"
+        )
+        lines.append("|---" * (len(controllers) + 1) + "|")
+        for name, runs in settings.items():
+            row = []
+            for controller in controllers:
+                seeds = of(runs, algorithm, task, controller)
+                row.append(", ".join(seed_text(r) for r in seeds) if seeds else "")
+            if any(row):
+                lines.append(f"| {name} | " + " | ".join(row) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def plot(settings: dict[str, list[RunResult]], out: Path) -> list[Path]:
+    panels = [(a, t, c) for a, t, cs in cells(settings) for c in cs]
+    cols = min(4, len(panels))
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 2.8 * rows), squeeze=False)
+    colors = {name: f"C{i}" for i, name in enumerate(settings)}
+    for ax, (algorithm, task, controller) in zip(axes.flat, panels, strict=False):
+        for name, runs in settings.items():
+            group = of(runs, algorithm, task, controller)
+            if not group:
+                continue
+            grid = np.linspace(0, max(r.frames for r in group), GRID_POINTS)
+            median, low, high = curve_band(group, grid)
+            ax.plot(grid / 1e6, median, color=colors[name], label=name, lw=1.2)
+            ax.fill_between(grid / 1e6, low, high, color=colors[name], alpha=0.15, lw=0)
+        ax.axhline(0.8, color="0.5", lw=0.6, ls="--")
+        label = CONTROLLER_LABELS.get(controller, controller)
+        ax.set_title(f"{algorithm.upper()} {TASK_LABELS[task]}, {label}", fontsize=8)
+        ax.set_xlabel("environment steps (M)", fontsize=7)
+        ax.set_ylim(-0.02, 1.02)
+        ax.tick_params(labelsize=7)
+    for ax in list(axes.flat)[len(panels) :]:
+        ax.axis("off")
+    handles = {
+        h.get_label(): h for ax in axes.flat for h in ax.get_lines() if h.get_label()[0] != "_"
+    }
+    fig.legend(
+        list(handles.values()),
+        list(handles),
+        loc="lower center",
+        ncol=min(6, len(handles)),
+        fontsize=7,
+    )
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    paths = [out / "curves.png", out / "curves.pdf"]
+    for path in paths:
+        fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return paths
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m torchrl_actionspaces.ablation", description=__doc__.split("\n\n")[0]
+    )
+    parser.add_argument("root", type=Path, help="one subdirectory of runs per setting")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--order", help="comma-separated settings, in table order")
+    args = parser.parse_args(argv)
+    settings = load_settings(args.root, args.order and args.order.split(","))
+    args.out.mkdir(parents=True, exist_ok=True)
+    text = table_markdown(settings)
+    (args.out / "table.md").write_text(text + "\n")
+    print(text)
+    for path in [args.out / "table.md", *plot(settings, args.out)]:
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    run_cli(main)
