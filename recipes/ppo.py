@@ -28,7 +28,7 @@ from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.config import check_positive, config_seeds, load_config
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.make import make_collector, make_training_env
-from torchrl_actionspaces.runs import AgentRuns, EnvState, seed_everything
+from torchrl_actionspaces.runs import AgentRuns, EnvState, seed_everything, stable_mask
 from torchrl_actionspaces.video import TrainingVideo
 
 LOSS_TERMS = ("loss_objective", "loss_entropy", "loss_critic")
@@ -91,9 +91,7 @@ def main(argv: list[str]) -> list[dict]:
             lmbda=cfg["gae_lambda"],
             timeout_terminal=cfg["timeout_terminal"],
         )
-        stable = ~batch["next", "unstable"].reshape(num_agents, -1)
-        for value in flat.values():
-            stable &= torch.isfinite(value).reshape(num_agents, stable.shape[1], -1).all(-1)
+        stable = stable_mask(batch["next", "unstable"].reshape(num_agents, -1), flat)
         rows = stable.shape[1]
         for _ in range(cfg["epochs"]):
             order = torch.stack([torch.randperm(rows, generator=g) for g in generators.generators])

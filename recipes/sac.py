@@ -30,7 +30,7 @@ from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.config import check_positive, config_seeds, load_config
 from torchrl_actionspaces.defaults import default_reward_scale
 from torchrl_actionspaces.make import make_collector, make_training_env
-from torchrl_actionspaces.runs import AgentRuns, EnvState, seed_everything
+from torchrl_actionspaces.runs import AgentRuns, EnvState, seed_everything, stable_mask
 from torchrl_actionspaces.video import TrainingVideo
 
 LOSS_TERMS = ("loss_actor", "loss_qvalue", "loss_value", "loss_alpha")
@@ -109,10 +109,7 @@ def main(argv: list[str]) -> list[dict]:
             transition = {k: v[:, i].reshape(num_agents, -1) for k, v in columns.items()}
             transition["reward"] = transition["reward"].squeeze(-1)
             transition["terminated"] = transition["terminated"].squeeze(-1)
-            stable = ~unstable[:, i]
-            for value in transition.values():
-                stable &= torch.isfinite(value).reshape(num_agents, -1).all(-1)
-            buffer.extend(transition, stable)
+            buffer.extend(transition, stable_mask(unstable[:, i], transition))
         if run.frames >= cfg["learning_starts"]:
             for _ in range(cfg["frames_per_batch"] * cfg["utd_ratio"]):
                 sample = buffer.sample(cfg["batch_size"], generators)

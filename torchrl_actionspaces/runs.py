@@ -67,14 +67,19 @@ def set_rng_state(state: dict[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
 
 
-def stable_transitions(batch: TensorDictBase) -> TensorDictBase:
-    """The transitions of a flat `batch` that may enter a loss or a replay buffer: not
-    flagged unstable by the env (MuJoCo divergence), and with every value finite."""
-    keep = ~batch["next", "unstable"].reshape(-1)
-    for value in batch.values(include_nested=True, leaves_only=True):
-        if torch.is_floating_point(value):
-            keep &= torch.isfinite(value).reshape(batch.numel(), -1).all(1)
-    return batch[keep]
+def stable_mask(unstable: torch.Tensor, values: dict[str, torch.Tensor]) -> torch.Tensor:
+    """Which transitions may enter a loss or a replay buffer: not flagged `unstable` by
+    the env (MuJoCo divergence, shape [K, ...] per agent) and with every value finite
+    (each of `values` shaped like `unstable` plus feature dimensions)."""
+    keep = ~unstable
+    for value in values.values():
+        keep &= torch.isfinite(value).reshape(*keep.shape, -1).all(-1)
+    return keep
+
+
+def checkpoint_frame_counts(seed_dir: Path) -> set[int]:
+    """The frame counts of a seed directory's checkpoints (checkpoints/ckpt_<frames>.pt)."""
+    return {int(p.stem.removeprefix("ckpt_")) for p in (seed_dir / "checkpoints").glob("ckpt_*.pt")}
 
 
 def seed_everything(seed: int) -> None:
@@ -185,7 +190,7 @@ class AgentRuns:
         """Frame counts for which every seed has a checkpoint, newest first."""
         common = None
         for k in range(self.num_agents):
-            frames = {int(p.stem.removeprefix("ckpt_")) for p in self.checkpoints(k)}
+            frames = checkpoint_frame_counts(self.seed_dirs[k])
             common = frames if common is None else common & frames
         return sorted(common or (), reverse=True)
 

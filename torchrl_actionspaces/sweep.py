@@ -43,6 +43,7 @@ from torchrl_actionspaces.config import load_config, parse_seeds, parse_value
 from torchrl_actionspaces.defaults import ALGORITHMS
 from torchrl_actionspaces.envs import TASKS
 from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.runs import checkpoint_frame_counts
 from torchrl_actionspaces.transforms import CONTROLLERS
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
@@ -75,10 +76,7 @@ def seed_state(run_dir: Path, total_frames: int) -> str:
 
 def checkpoint_frames(run_dir: Path) -> int | None:
     """The newest checkpoint's frame count of a seed directory, or None."""
-    frames = [
-        int(p.stem.removeprefix("ckpt_")) for p in (run_dir / "checkpoints").glob("ckpt_*.pt")
-    ]
-    return max(frames, default=None)
+    return max(checkpoint_frame_counts(run_dir), default=None)
 
 
 @dataclass(frozen=True)
