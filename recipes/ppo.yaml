@@ -32,6 +32,8 @@ env_settings: {}           # task env settings (hole_clearance_m, physics_steps_
 window: 100                # episodes in the rolling score
 criterion: 0.8             # success criterion on the rolling score
 stop_at_criterion: false   # an agent stops (summary written) once it reaches the criterion
+exit_on_agent_stop: false  # with stop_at_criterion: then checkpoint the others and exit (the
+                           # sweep resumes them as fewer agents, which is cheaper)
 checkpoint_interval: 50000 # environment steps between checkpoints
 num_collectors: 0          # 0: collect in this process; k: k worker processes
 torch_threads: 1           # intra-op threads; small networks run fastest on one

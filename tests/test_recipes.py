@@ -9,6 +9,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
+from torchrl_actionspaces import sweep
 from torchrl_actionspaces.analysis import find_runs, make_table
 from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.runs import AgentRuns
@@ -187,3 +188,41 @@ def test_agent_runs_stops_one_agent_and_goes_on_with_the_other(tmp_path):
     assert first["stop_reason"] == "criterion" and first["steps_to_criterion"] == 60
     assert second["stop_reason"] == "budget" and second["steps_to_criterion"] is None
     assert second["final_rolling_metric"] == 0.0
+
+
+def test_exit_on_agent_stop_asks_the_loop_to_stop_and_leaves_the_others_resumable(tmp_path):
+    """With exit_on_agent_stop, the agent reaching the criterion finishes (complete) and
+    the runs ask the loop to stop; the agent still training is then written as
+    "regroup": incomplete, with its checkpoint, so that the sweep resumes it alone."""
+    cfg = load_config(
+        RECIPES / "ppo.yaml",
+        [
+            f"output_dir={tmp_path}",
+            "stop_at_criterion=true",
+            "exit_on_agent_stop=true",
+            "window=1",
+            "criterion=0.5",
+            "total_frames=600",
+            "logger.backend=none",
+            "progress=false",
+        ],
+    )
+    runs = AgentRuns(cfg, "ppo", [0, 1])
+    done = torch.zeros(2, 30, 1, dtype=torch.bool)
+    done[:, -1] = True
+    metric = torch.tensor([1.0, 0.0]).reshape(2, 1, 1).expand(2, 30, 1).clone()
+    batch = TensorDict(
+        {"next": {"done": done, "metric": metric, "unstable": torch.zeros_like(done)}}, [2, 30]
+    )
+    assert runs.record_batch(batch, fps=1.0) == [0]
+    runs.finish([0], reason="criterion")
+    assert runs.stop_requested and runs.active == [1] and not runs.done
+    runs.save_checkpoint({})
+    runs.finish()
+    first, second = (
+        json.loads((tmp_path / f"seed{k}" / "summary.json").read_text()) for k in (0, 1)
+    )
+    assert first["complete"] and first["stop_reason"] == "criterion"
+    assert not second["complete"] and second["stop_reason"] == "regroup"
+    assert sweep.seed_state(tmp_path / "seed1", 600) == "resume"
+    assert sweep.seed_state(tmp_path / "seed0", 600) == "complete"

@@ -1,17 +1,20 @@
 """The sweep: planning, idempotency, the local launcher and the submitit (Slurm) launcher
 with real tiny recipe runs."""
 
+import dataclasses
+import gzip
 import json
 import os
 import signal
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import submitit
 
 from torchrl_actionspaces import sweep
-from torchrl_actionspaces.analysis import find_runs, make_table
+from torchrl_actionspaces.analysis import find_runs, make_table, table_markdown
 from torchrl_actionspaces.config import parse_seeds
 
 TINY = ["num_envs=2", "frames_per_batch=256", "logger.backend=none"]
@@ -241,3 +244,102 @@ def test_submitit_array_requeues_a_preempted_run_from_its_checkpoint(tmp_path):
     table = make_table(runs)
     assert {run.seed for run in runs} == {0, 1} and all(run.complete for run in runs)
     assert table.notes == []
+
+
+# A stand-in recipe (the sweep's RECIPES points at it): of the seeds it is given, the
+# first stops at the criterion and the others exit to regroup, with a checkpoint, unless
+# one seed is left, which runs to its budget. Each writes what a recipe writes.
+FAKE_RECIPE = """
+import json, sys
+from pathlib import Path
+args = dict(arg.split("=", 1) for arg in sys.argv[1:])
+seeds = [int(seed) for seed in args["seeds"].split(",")]
+for i, seed in enumerate(seeds):
+    run_dir = Path(args["output_dir"]) / f"seed{seed}"
+    (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+    (run_dir / "checkpoints" / f"ckpt_{100 * len(seeds):012d}.pt").write_bytes(b"")
+    (run_dir / "config.yaml").write_text(f"algorithm: ppo\\nseed: {seed}\\n")
+    (run_dir / "fake" / "scalars").mkdir(parents=True, exist_ok=True)
+    (run_dir / "fake" / "scalars" / "fps.csv").write_text("100,1.0\\n")
+    (run_dir / "episodes.csv").write_text("end_step,score,return\\n30,1.0,2.0\\n" * 50)
+    reason = "budget" if len(seeds) == 1 else "criterion" if i == 0 else "regroup"
+    summary = {"complete": reason != "regroup", "stop_reason": reason, "frames": 100,
+               "total_frames": int(args["total_frames"]), "steps_to_criterion": None}
+    (run_dir / "summary.json").write_text(json.dumps(summary))
+"""
+
+
+def test_a_regrouping_process_is_followed_by_one_for_the_rest_and_seeds_publish(
+    tmp_path, monkeypatch, capsys
+):
+    """With exit_on_agent_stop a process exits once a seed stops at the criterion; the
+    local launcher then starts one process for the seeds left (resuming them), until none
+    is left: 3 seeds, 3 processes of 3, 2 and 1 seeds. Each seed that completes is
+    published without its checkpoints, episodes.csv gzipped losslessly; a second sweep
+    over an empty root with the published tree launches nothing."""
+    recipes = tmp_path / "recipes"
+    recipes.mkdir()
+    (recipes / "ppo.py").write_text(FAKE_RECIPE)
+    (recipes / "ppo.yaml").write_text((sweep.RECIPES / "ppo.yaml").read_text())
+    monkeypatch.setattr(sweep, "RECIPES", recipes)
+    published = tmp_path / "published"
+    spec = sweep.RunSpec("ppo", "hammer", "torque", (0, 1, 2), tmp_path / "root", 1000)
+    codes = sweep.launch_local([spec], jobs=1, poll_s=0.05, publish=published)
+    out = capsys.readouterr().out
+    assert list(codes) == [
+        "ppo/hammer/torque/seeds 0,1,2",
+        "ppo/hammer/torque/seeds 1,2",
+        "ppo/hammer/torque/seeds 2",
+    ]
+    assert set(codes.values()) == {0} and out.count("started  ") == 3
+    assert "started  ppo/hammer/torque/seeds 1,2 (resume)" in out
+    assert "resume=true" in (spec.cell_dir / "run_seeds2.log").read_text()
+    reasons = [json.loads((spec.run_dir(k) / "summary.json").read_text()) for k in range(3)]
+    assert [r["stop_reason"] for r in reasons] == ["criterion", "criterion", "budget"]
+    for seed in range(3):
+        target = published / "ppo" / "hammer" / "torque" / f"seed{seed}"
+        files = sorted(str(p.relative_to(target)) for p in target.rglob("*") if p.is_file())
+        assert files == ["config.yaml", "episodes.csv.gz", "fake/scalars/fps.csv", "summary.json"]
+        with gzip.open(target / "episodes.csv.gz", "rt") as f:
+            assert f.read() == (spec.run_dir(seed) / "episodes.csv").read_text()
+    again = dataclasses.replace(spec, root=tmp_path / "elsewhere", published=published)
+    assert again.state() == "complete"
+    assert (
+        sweep.main(
+            [
+                "--root",
+                str(tmp_path / "elsewhere"),
+                "--publish",
+                str(published),
+                "--tasks",
+                "hammer",
+                "--controllers",
+                "torque",
+                "--algorithms",
+                "ppo",
+                "--seeds",
+                "0-2",
+                "--frames",
+                "1000",
+                "--dry-run",
+            ]
+        )
+        == 0
+    )
+    assert "0 processes to launch (0 seeds), 3 seeds complete" in capsys.readouterr().out
+
+
+def test_published_runs_give_the_same_table_as_the_run_directories(tmp_path):
+    """A real tiny cell run, then published: the analysis reads the gzipped episodes and
+    makes the same table and the same curves' data from either tree."""
+    published = tmp_path / "published"
+    specs = specs_for(tmp_path / "root", [0, 1], 512, "criterion=0.0", "window=4")
+    sweep.launch_local(specs, jobs=1, publish=published)
+    (from_root, _), (from_published, _) = find_runs([tmp_path / "root"]), find_runs([published])
+    assert len(from_published) == 2
+    for a, b in zip(from_root, from_published, strict=True):
+        assert (a.seed, a.steps_to_criterion, a.frames) == (b.seed, b.steps_to_criterion, b.frames)
+        assert a.steps_to_criterion is not None
+        assert np.array_equal(a.scores, b.scores) and np.array_equal(a.end_steps, b.end_steps)
+    assert table_markdown(make_table(from_root)) == table_markdown(make_table(from_published))
+    assert not list(published.rglob("*.pt"))

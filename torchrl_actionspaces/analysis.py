@@ -2,7 +2,7 @@
 
     python -m torchrl_actionspaces.analysis runs/study --out runs/study/analysis
 
-Finds run directories (summary.json and/or episodes.csv) anywhere under the given paths
+Finds run directories (summary.json and/or episodes.csv[.gz]) anywhere under the given paths
 and writes `table.md` and `table.tex` (rows algorithm x task, columns the paper's four
 controllers, then OSC and variable impedance if found or asked for; millions of
 environment steps to criterion: median over seeds, a 95% bootstrap interval of the
@@ -17,6 +17,7 @@ incomplete are listed, not dropped.
 from __future__ import annotations
 
 import argparse
+import gzip
 import itertools
 import json
 from collections.abc import Sequence
@@ -97,10 +98,12 @@ class RunResult:
 
 
 def read_episodes(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """end_step and score columns of an episodes.csv (empty arrays when there is none)."""
-    if not path.exists():
+    """end_step and score columns of an episodes.csv, or of its gzipped copy
+    episodes.csv.gz (a published run); empty arrays when there is neither."""
+    packed = path.with_name(path.name + ".gz")
+    if not path.exists() and not packed.exists():
         return np.empty(0, dtype=np.int64), np.empty(0)
-    with open(path) as f:
+    with open(path) if path.exists() else gzip.open(packed, "rt") as f:
         header = f.readline().strip().split(",")
         rows = [line.split(",") for line in f if line.strip()]
     step, score = header.index("end_step"), header.index("score")
@@ -156,7 +159,7 @@ def find_runs(paths: list[Path]) -> tuple[list[RunResult], list[str]]:
     for path in paths:
         if not path.exists():
             raise MissingInputError(f"{path} does not exist")
-        for name in ("summary.json", "episodes.csv"):  # rglob includes path itself
+        for name in ("summary.json", "episodes.csv", "episodes.csv.gz"):  # path included
             dirs.update(p.parent.resolve() for p in path.rglob(name))
     runs, unreadable = [], []
     for run_dir in sorted(dirs):

@@ -15,6 +15,7 @@ import json
 import os
 import random
 import signal
+import subprocess
 import time
 import warnings
 from pathlib import Path
@@ -80,6 +81,28 @@ def stable_mask(unstable: torch.Tensor, values: dict[str, torch.Tensor]) -> torc
 def checkpoint_frame_counts(seed_dir: Path) -> set[int]:
     """The frame counts of a seed directory's checkpoints (checkpoints/ckpt_<frames>.pt)."""
     return {int(p.stem.removeprefix("ckpt_")) for p in (seed_dir / "checkpoints").glob("ckpt_*.pt")}
+
+
+def code_version() -> str:
+    """The git commit of this package's checkout (with "+dirty" when it has uncommitted
+    changes), or the installed package's version outside a checkout."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True
+        )
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+        )
+    except OSError:
+        commit = None
+    if commit is None or commit.returncode != 0:
+        from importlib.metadata import version
+
+        return version("torchrl-actionspaces")
+    return commit.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
 
 
 def seed_everything(seed: int) -> None:
@@ -157,6 +180,8 @@ class AgentRuns:
         self._start = time.monotonic()
         self._last_checkpoint = 0
         self.stop_requested = False
+        self.code = code_version()  # the commit each summary records
+        self.regrouping = False  # exiting so that the sweep resumes the rest as fewer agents
         self._progress: tqdm | None = None
 
     @property
@@ -323,14 +348,26 @@ class AgentRuns:
     def finish(self, agents: list[int] | None = None, reason: str | None = None) -> list[dict]:
         """Write episodes.csv and summary.json of `agents` (default: every active one) and
         stop their bookkeeping; return the summaries. `reason` is why they stop:
-        "criterion", "budget" or "interrupted" (default: budget if spent, else interrupted)."""
+        "criterion", "budget", "interrupted", or "regroup" (incomplete: the process exits
+        after an agent stopped at the criterion, `exit_on_agent_stop`, so that the sweep
+        resumes the others as a smaller process). Default: budget if spent, else regroup
+        or interrupted.
+
+        With `exit_on_agent_stop`, agents stopping at the criterion while others train on
+        set `stop_requested`: the loop then checkpoints the others and ends."""
         agents = self.active if agents is None else agents
         self.wall_time_s += time.monotonic() - self._start
         self._start = time.monotonic()
         summaries = []
         for k in agents:
             tracker = self.trackers[k]
-            why = reason or ("budget" if self.frames >= self.cfg["total_frames"] else "interrupted")
+            why = reason or (
+                "budget"
+                if self.frames >= self.cfg["total_frames"]
+                else "regroup"
+                if self.regrouping
+                else "interrupted"
+            )
             summary = {
                 "task": self.cfg["task"],
                 "controller": self.cfg["controller"],
@@ -338,7 +375,7 @@ class AgentRuns:
                 "seed": self.seeds[k],
                 "frames": self.frames,
                 "total_frames": self.cfg["total_frames"],
-                "complete": why != "interrupted",
+                "complete": why in ("criterion", "budget"),
                 "stop_reason": why,
                 "steps_to_criterion": tracker.steps_to_criterion,
                 "final_rolling_metric": tracker.rolling,
@@ -348,6 +385,7 @@ class AgentRuns:
                 "unstable_episodes": tracker.unstable,
                 "wall_time_s": round(self.wall_time_s, 2),
                 "agents_in_process": self.num_agents,
+                "code": self.code,
             }
             self.write_episodes(k)
             tmp = self.seed_dirs[k] / "summary.json.tmp"
@@ -361,6 +399,9 @@ class AgentRuns:
                 f"seed {self.seeds[k]}: {why} at {self.frames} steps, steps to criterion "
                 f"{summary['steps_to_criterion']}, rolling score {summary['final_rolling_metric']}"
             )
+        if reason == "criterion" and self.active and self.cfg.get("exit_on_agent_stop"):
+            self.regrouping = self.stop_requested = True
+            tqdm.write(f"exiting to go on with seeds {[self.seeds[k] for k in self.active]} alone")
         if not self.active and self._progress is not None:
             self._progress.close()
             print(f"logs, checkpoints and summary.json in {self.dir}/seed*")

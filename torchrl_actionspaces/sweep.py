@@ -13,7 +13,11 @@ idempotent per seed: a seed whose summary.json says "complete" (for at least the
 requested budget, or stopped at the criterion) is skipped, seeds with checkpoints
 continue together with resume=true, the others start fresh together. `--study` is the
 study: every cell, seeds 0-4, PPO 1M and SAC 500k steps, each seed stopping once it
-reaches the criterion (`stop_at_criterion=true`).
+reaches the criterion (`stop_at_criterion=true`); when one does, its process
+checkpoints the others and exits (`exit_on_agent_stop=true`), and the sweep resumes
+them at once as a smaller process, so that stopped agents cost nothing.
+`--publish DIR` copies each seed that completes into DIR without its checkpoints
+(the committed tree, docs/results/study) and counts seeds complete there as complete.
 
 Launchers: `local` runs `--jobs` processes at a time; `slurm` submits one job array
 through submitit, each job requeued from its checkpoints when preempted or timed out;
@@ -24,9 +28,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import gzip
 import json
 import os
 import shlex
+import shutil
 import signal
 import subprocess
 import sys
@@ -91,6 +97,7 @@ class RunSpec:
     root: Path
     total_frames: int
     overrides: tuple[str, ...] = ()
+    published: Path | None = None  # a tree of published seeds (publish_seed) that count too
 
     @property
     def cell(self) -> str:
@@ -106,6 +113,14 @@ class RunSpec:
 
     def run_dir(self, seed: int) -> Path:
         return self.cell_dir / f"seed{seed}"
+
+    def seed_state(self, seed: int) -> str:
+        """`seed_state` of the seed's run directory, "complete" when it is published."""
+        if self.published is not None:
+            published = self.published / self.cell / f"seed{seed}"
+            if seed_state(published, self.total_frames) == "complete":
+                return "complete"
+        return seed_state(self.run_dir(seed), self.total_frames)
 
     @property
     def log_path(self) -> Path:
@@ -137,7 +152,7 @@ class RunSpec:
     def state(self) -> str:
         """ "complete" when every seed is, "resume" when they all have checkpoints, else
         "fresh" (`plan` groups seeds so that a spec is one of these)."""
-        states = {seed_state(self.run_dir(seed), self.total_frames) for seed in self.seeds}
+        states = {self.seed_state(seed) for seed in self.seeds}
         return states.pop() if len(states) == 1 else "fresh"
 
     def start(self, **popen: Any) -> subprocess.Popen:
@@ -148,6 +163,16 @@ class RunSpec:
             log.write(f"# {time.strftime('%Y-%m-%d %H:%M:%S')} {shlex.join(command)}\n")
             log.flush()
             return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, **popen)
+
+    def rest(self) -> RunSpec | None:
+        """The seeds a finished process left to go on from their checkpoints, as one
+        smaller process, when it exited to regroup (`exit_on_agent_stop`: some seeds
+        stopped at the criterion); None when there are none or nothing was regrouped."""
+        left = tuple(seed for seed in self.seeds if self.seed_state(seed) != "complete")
+        regrouped = all((self.summary(seed) or {}).get("stop_reason") == "regroup" for seed in left)
+        if not left or len(left) == len(self.seeds) or not regrouped:
+            return None
+        return dataclasses.replace(self, seeds=left)
 
     def outcome(self, returncode: int) -> str:
         """One line on how a finished process left its seeds."""
@@ -164,6 +189,29 @@ class RunSpec:
                 reached = summary["steps_to_criterion"]
                 parts.append(f"seed {seed} {'not reached' if reached is None else reached}")
         return "complete: criterion " + ", ".join(parts)
+
+
+# --- publishing ----------------------------------------------------------------------------
+def publish_seed(spec: RunSpec, seed: int, dest: Path) -> Path | None:
+    """Copy a complete seed's small files into `dest` (same layout as the root): its
+    config.yaml, summary.json, CSV logs and episodes.csv, gzipped (episodes.csv.gz, with
+    no timestamp: the same bytes for the same run); no checkpoints, no replay buffer.
+    Returns the published directory, or None when the seed is not complete."""
+    source = spec.run_dir(seed)
+    if seed_state(source, spec.total_frames) != "complete":  # not run here, or not done
+        return None
+    target = dest / spec.cell / f"seed{seed}"
+    if target.exists():
+        shutil.rmtree(target)
+    target.mkdir(parents=True)
+    for name in ("config.yaml", "summary.json"):
+        shutil.copy2(source / name, target / name)
+    for scalars in source.glob("*/scalars"):  # the CSV logger's <exp_name>/scalars/*.csv
+        shutil.copytree(scalars, target / scalars.relative_to(source))
+    with open(source / "episodes.csv", "rb") as raw, open(target / "episodes.csv.gz", "wb") as f:
+        with gzip.GzipFile(fileobj=f, mode="wb", mtime=0, filename="") as packed:
+            shutil.copyfileobj(raw, packed)
+    return target
 
 
 # --- planning ----------------------------------------------------------------------------
@@ -228,11 +276,13 @@ def plan(
     seeds: list[int],
     frames: dict[str, int | None] | None = None,
     overrides: Sequence[str] = (),
+    published: Path | None = None,
 ) -> list[RunSpec]:
     """The sweep's recipe processes: one per cell for the seeds that are not complete
     (seeds with checkpoints of the same frame count resume together, the others start
-    fresh together). Overrides are checked against each recipe's config (an unknown key
-    raises ValueError before anything starts); a budget of None is the recipe's default."""
+    fresh together). A seed complete in `published` (a tree `publish_seed` writes) is
+    complete. Overrides are checked against each recipe's config (an unknown key raises
+    ValueError before anything starts); a budget of None is the recipe's default."""
     frames = frames or {}
     per_algorithm = split_overrides(overrides, algorithms)
     specs = []
@@ -248,11 +298,18 @@ def plan(
                 if total <= 0:
                     raise InputError(f"total frames must be positive, got {total}")
                 cell = RunSpec(
-                    algorithm, task, controller, (), root.resolve(), total, per_algorithm[algorithm]
+                    algorithm,
+                    task,
+                    controller,
+                    (),
+                    root.resolve(),
+                    total,
+                    per_algorithm[algorithm],
+                    None if published is None else published.resolve(),
                 )
                 groups: dict[object, list[int]] = {}
                 for seed in seeds:
-                    state = seed_state(cell.run_dir(seed), total)
+                    state = cell.seed_state(seed)
                     if state == "complete":
                         groups.setdefault("complete", []).append(seed)
                     elif state == "resume":
@@ -299,8 +356,12 @@ def stop(processes: list[subprocess.Popen], grace_s: float = STOP_GRACE_S) -> No
             process.wait()
 
 
-def launch_local(specs: list[RunSpec], jobs: int, poll_s: float = 0.5) -> dict[str, int]:
+def launch_local(
+    specs: list[RunSpec], jobs: int, poll_s: float = 0.5, publish: Path | None = None
+) -> dict[str, int]:
     """Run `specs` as subprocesses, `jobs` at a time; return each run's exit code by name.
+    A process that exits to regroup is followed at once by one for the seeds it left;
+    seeds that complete are copied into `publish` (see `publish_seed`) when given.
 
     Each run gets its own session, so a Ctrl-C reaches only this launcher, which then
     stops every running run (checkpoint and exit, resumable by the next sweep)."""
@@ -324,6 +385,12 @@ def launch_local(specs: list[RunSpec], jobs: int, poll_s: float = 0.5) -> dict[s
                     outcome = spec.outcome(process.returncode)
                     elapsed = time.monotonic() - tic
                     print(f"finished {name} after {elapsed:.0f} s: {outcome}", flush=True)
+                    rest = spec.rest() if process.returncode == 0 else None
+                    if rest is not None:
+                        queue.insert(0, rest)
+                    if publish is not None:
+                        for seed in spec.seeds:
+                            publish_seed(spec, seed, publish)
     finally:
         if running:
             print(f"stopping {len(running)} runs (they checkpoint; run the sweep again to resume)")
@@ -345,21 +412,23 @@ class RunJob(submitit.helpers.Checkpointable):
         self._signalled = False
 
     def __call__(self, spec: RunSpec) -> dict[str, Any]:
-        if spec.state() != "complete":
+        todo: RunSpec | None = spec if spec.state() != "complete" else None
+        while todo is not None:  # a process that regroups is followed by one for the rest
 
             def note_sigterm(signum, frame):
                 self._signalled = True
 
             signal.signal(signal.SIGTERM, note_sigterm)
             # submitit's preemption signal (USR2) is for this process, not for the recipe.
-            self._process = spec.start(
+            self._process = todo.start(
                 preexec_fn=lambda: signal.signal(signal.SIGUSR2, signal.SIG_IGN)
             )
             while self._process.poll() is None:  # polling: a signal handler may wait too
                 time.sleep(1.0)
-            print(f"{spec.name}: {spec.outcome(self._process.returncode)}", flush=True)
-            if spec.state() != "complete":
-                raise RuntimeError(f"{spec.name} did not complete, see {spec.log_path}")
+            print(f"{todo.name}: {todo.outcome(self._process.returncode)}", flush=True)
+            todo = todo.rest() if self._process.returncode == 0 and not self._signalled else None
+        if spec.state() != "complete":
+            raise RuntimeError(f"{spec.name} did not complete, see {spec.log_path}")
         return [spec.summary(seed) for seed in spec.seeds]
 
     def checkpoint(self, spec: RunSpec) -> submitit.helpers.DelayedSubmission:
@@ -435,11 +504,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--study",
         action="store_true",
-        help="the study's budgets (ppo=1000000,sac=500000 unless --total-frames) and "
-        "stop_at_criterion=true",
+        help="the study's budgets (ppo=1000000,sac=500000 unless --total-frames), "
+        "stop_at_criterion=true and exit_on_agent_stop=true",
     )
     parser.add_argument("--launcher", choices=("local", "slurm"), default="local")
     parser.add_argument("--jobs", type=int, default=os.cpu_count(), help="local: runs at once")
+    parser.add_argument(
+        "--publish",
+        type=Path,
+        metavar="DIR",
+        help="copy each seed that completes into DIR (no checkpoints; episodes.csv "
+        "gzipped), and count seeds complete there as complete",
+    )
     parser.add_argument("--dry-run", action="store_true", help="only print the plan")
     parser.add_argument(
         "--write-commands", type=Path, metavar="FILE", help="write the commands, launch nothing"
@@ -459,7 +535,7 @@ def main(argv: list[str] | None = None) -> int:
         overrides = list(args.overrides)
         if args.study:
             frames = {a: STUDY_FRAMES[a] if n is None else n for a, n in frames.items()}
-            overrides.insert(0, "stop_at_criterion=true")
+            overrides[:0] = ["stop_at_criterion=true", "exit_on_agent_stop=true"]
         specs = plan(
             args.root,
             parse_list(args.tasks, tuple(TASKS), "task"),
@@ -468,6 +544,7 @@ def main(argv: list[str] | None = None) -> int:
             parse_seeds(args.seeds),
             frames,
             overrides,
+            args.publish,
         )
     except InputError as error:
         parser.error(str(error))
@@ -505,7 +582,7 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, interrupt)
     try:
-        codes = launch_local(todo, args.jobs)
+        codes = launch_local(todo, args.jobs, publish=args.publish)
     except KeyboardInterrupt:
         return 130
     failed = [name for name, code in codes.items() if code != 0]
