@@ -79,6 +79,8 @@ class RunResult:
     end_steps: np.ndarray
     scores: np.ndarray
     steps_to_criterion: int | None
+    wall_time_s: float | None = None  # of the processes that trained it (from its summary)
+    unstable_episodes: int | None = None  # episodes ended by a MuJoCo divergence
 
     @property
     def key(self) -> tuple[str, str, str, int]:
@@ -149,6 +151,8 @@ def load_run(run_dir: Path) -> RunResult:
         end_steps=end_steps,
         scores=scores,
         steps_to_criterion=reached,
+        wall_time_s=info.get("wall_time_s"),
+        unstable_episodes=info.get("unstable_episodes"),
     )
 
 
@@ -443,7 +447,10 @@ def analyze(
     seeds: list[int] | None = None,
     bootstrap_seed: int = 0,
 ) -> Table:
-    """Find the runs under `paths`, write table.md, table.tex, curves.png, curves.pdf."""
+    """Find the runs under `paths`, write table.md, table.tex, curves.png, curves.pdf,
+    and the view across tasks: aggregate.md, profiles.png, profiles.pdf."""
+    from torchrl_actionspaces.aggregate import aggregate_markdown, plot_profiles
+
     runs, unreadable = find_runs(paths)
     table = make_table(
         runs, algorithms, tasks, controllers, seeds, bootstrap_seed=bootstrap_seed, notes=unreadable
@@ -452,6 +459,8 @@ def analyze(
     (out / "table.md").write_text(table_markdown(table))
     (out / "table.tex").write_text(table_latex(table))
     plot_curves(table, out)
+    (out / "aggregate.md").write_text(aggregate_markdown(table))
+    plot_profiles(table, out)
     return table
 
 
@@ -484,7 +493,7 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as error:
         parser.error(str(error))
     print(table_markdown(table))
-    for name in ("table.md", "table.tex", "curves.png", "curves.pdf"):
+    for name in ("table.md", "table.tex", "curves.png", "curves.pdf", "aggregate.md"):
         print(f"wrote {args.out / name}")
     return 0
 
