@@ -14,14 +14,17 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # The comparison, small: PPO on hammering with each of the four controllers, one seed,
-# 500k steps each, four runs at once (about 11 minutes on 2 cores), then the table and
-# the curves. Running it again skips the runs already complete.
+# 500k steps each, the study's headline profile (released), four runs at once, then the
+# table, the curves, and the same cells of the committed study beside them. Running it
+# again skips the runs already complete.
 DEMO_ROOT ?= runs/demo
-DEMO_ARGS ?= --tasks hammer --algorithms ppo --seeds 0 --total-frames 500000 --jobs 4
+DEMO_ARGS ?= --tasks hammer --algorithms ppo --seeds 0 --total-frames 500000 --jobs 4 profile=released
+STUDY ?= docs/results/study
 
 demo: $(STAMP)
 	$(PY) -m torchrl_actionspaces.sweep --root $(DEMO_ROOT) $(DEMO_ARGS)
-	$(PY) -m torchrl_actionspaces.analysis $(DEMO_ROOT) --out $(DEMO_ROOT)/analysis
+	$(PY) -m torchrl_actionspaces.analysis $(DEMO_ROOT) --out $(DEMO_ROOT)/analysis --compare $(STUDY)
+	@echo "The full comparison (every cell, 5 seeds): docs/results/README.md, runs in $(STUDY)"
 
 # pytest exits 5 when it collects no test: treat that as a failure, not a pass.
 test: $(STAMP)

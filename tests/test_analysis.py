@@ -185,3 +185,22 @@ def test_extra_controllers_come_after_the_papers_four(tmp_path):
     header = next(line for line in analysis.table_markdown(table).splitlines() if "|" in line)
     assert header.index("torque") < header.index("OSC") < header.index("variable impedance")
     assert table.cells["ppo", "hammer", "osc"].median == 130_000
+
+
+def test_comparison_with_committed_runs(tmp_path):
+    """A one-seed demo cell beside the committed five-seed cell: its value per seed, the
+    committed median [interval] (seeds), and whether it lies within the committed seeds'
+    range; a cell that is not committed says so."""
+    for seed, k in enumerate([10, 12, 14, 16, 18]):
+        write_run(tmp_path / "study", "ppo", "hammer", "impedance", seed, learns_after(k))
+    write_run(tmp_path / "demo", "ppo", "hammer", "impedance", 0, learns_after(30))
+    write_run(tmp_path / "demo", "ppo", "hammer", "torque", 0, learns_after(5))
+    demo = make_table(find_runs([tmp_path / "demo"])[0])
+    study = make_table(
+        find_runs([tmp_path / "study"])[0], demo.algorithms, demo.tasks, demo.controllers
+    )
+    text = analysis.comparison_markdown(demo, study, tmp_path / "study")
+    committed = study.cells["ppo", "hammer", "impedance"].text()
+    assert committed.startswith("0.22 [") and committed.endswith("(5)")
+    assert f"| ppo/hammer/impedance | 0.38 | {committed} | no |" in text
+    assert "| ppo/hammer/torque | 0.13 | not committed yet | - |" in text

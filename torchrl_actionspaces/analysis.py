@@ -371,6 +371,30 @@ def table_latex(table: Table) -> str:
     return "\n".join(lines) + "\n"
 
 
+def comparison_markdown(table: Table, reference: Table, where: Path) -> str:
+    """This table's cells beside the same cells of `reference` (the committed study in
+    `where`): each cell's values per seed here, the reference's median [interval] (seeds),
+    and whether every value here lies within the range of the reference's seeds."""
+    lines = [
+        f"# These runs against the committed results ({where})",
+        "",
+        "| cell | here (per seed) | committed | within the committed seeds' range |",
+        "|---|---|---|---|",
+    ]
+    for key, cell in table.cells.items():
+        ours = reference.cells.get(key)
+        if not cell.values:
+            continue
+        here = ", ".join("*" if np.isinf(v) else f"{v / 1e6:.2f}" for v in cell.values)
+        if ours is None or not ours.values:
+            lines.append(f"| {'/'.join(key)} | {here} | not committed yet | - |")
+            continue
+        low, high = min(ours.values), max(ours.values)
+        inside = all(low <= v <= high for v in cell.values)
+        lines.append(f"| {'/'.join(key)} | {here} | {ours.text()} | {'yes' if inside else 'no'} |")
+    return "\n".join(lines) + "\n"
+
+
 # --- the curves --------------------------------------------------------------------------
 def curve_band(
     runs: list[RunResult], grid: np.ndarray
@@ -479,6 +503,13 @@ def main(argv: list[str] | None = None) -> int:
     expected.add_argument("--algorithms")
     expected.add_argument("--seeds", help='"0,1,2" or "0-4"')
     parser.add_argument("--bootstrap-seed", type=int, default=0)
+    parser.add_argument(
+        "--compare",
+        type=Path,
+        metavar="DIR",
+        help="also print these cells beside the same cells of the runs in DIR "
+        "(e.g. the committed study, docs/results/study)",
+    )
     args = parser.parse_args(argv)
     try:
         table = analyze(
@@ -490,9 +521,14 @@ def main(argv: list[str] | None = None) -> int:
             parse_seeds(args.seeds) if args.seeds else None,
             args.bootstrap_seed,
         )
+        reference = args.compare and make_table(  # the same cells, where they are committed
+            find_runs([args.compare])[0], table.algorithms, table.tasks, table.controllers
+        )
     except InputError as error:
         parser.error(str(error))
     print(table_markdown(table))
+    if reference:
+        print(comparison_markdown(table, reference, args.compare))
     for name in ("table.md", "table.tex", "curves.png", "curves.pdf", "aggregate.md"):
         print(f"wrote {args.out / name}")
     return 0
