@@ -458,3 +458,21 @@ def test_released_pushing_orientation_term_counts_the_turn_about_the_peg_axis():
         rewards[penalty] = env._substep_reward()[0]
     assert rewards["tilt"] == pytest.approx(0.0, abs=1e-12)
     assert rewards["rotation"] == pytest.approx(-0.01 * 0.5**2, rel=1e-6)
+
+
+def test_profile_markdown_lists_each_cells_settings():
+    """The printed list is profile_overrides per cell: released joint PD on hammering sets
+    the unscaled Kd and the 31-step episode; the paper profile sets nothing anywhere."""
+    from torchrl_actionspaces.profiles import profile_markdown
+
+    text = profile_markdown("released", ["ppo"], ["hammer"], ["joint_pd", "torque"])
+    joint_pd, torque = text.splitlines()[2:]
+    assert joint_pd.startswith("- ppo/hammer/joint_pd: `lr=0.001`")
+    assert "`controller_settings.kd_from=unscaled`" in joint_pd
+    assert "`env_settings.episode_substeps=310`" in joint_pd
+    assert "kd_from" not in torque
+    paper = profile_markdown("paper", ["ppo", "sac"], ["pushing"], ["impedance"])
+    assert paper.splitlines()[2:] == [
+        "- ppo/pushing/impedance: nothing",
+        "- sac/pushing/impedance: nothing",
+    ]

@@ -365,3 +365,38 @@ def profile_overrides(
     for name in paper:
         out.update(difference_values(name, task, controller, algorithm)[0])
     return out
+
+
+def profile_markdown(
+    profile: str, algorithms: Iterable[str], tasks: Iterable[str], controllers: Iterable[str]
+) -> str:
+    """A markdown list of what `profile` sets in each cell, beyond the recipes' yaml
+    defaults (the paper profile), as the recipes' key=value overrides."""
+    lines = [f"# profile={profile}: the settings it changes from the recipes' defaults", ""]
+    for algorithm in algorithms:
+        for task in tasks:
+            for controller in controllers:
+                values = profile_overrides(profile, task, controller, algorithm)
+                text = " ".join(f"`{key}={value}`" for key, value in values.items())
+                lines.append(f"- {algorithm}/{task}/{controller}: {text or 'nothing'}")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str]) -> int:
+    """`python -m torchrl_actionspaces.profiles released`: what the profile sets in every
+    cell of the study (the paper's four controllers)."""
+    from torchrl_actionspaces.defaults import ALGORITHMS  # here: they import this module
+    from torchrl_actionspaces.envs import TASKS
+    from torchrl_actionspaces.sweep import CONTROLLER_ORDER
+
+    if len(argv) != 1:
+        raise InputError(f"give one profile ({', '.join(PROFILES)})")
+    check_profile(argv[0])
+    print(profile_markdown(argv[0], ALGORITHMS, TASKS, CONTROLLER_ORDER), end="")
+    return 0
+
+
+if __name__ == "__main__":
+    from torchrl_actionspaces.cli import run_cli
+
+    run_cli(main, prog="python -m torchrl_actionspaces.profiles")
