@@ -23,3 +23,20 @@ def test_table_rows_per_setting_entries_per_seed(tmp_path, capsys):
     assert list(load_settings(tmp_path)) == ["lr", "paper"]  # default: alphabetical
     assert "### PPO, hammering" in table_markdown(load_settings(tmp_path))
     assert "wrote" in capsys.readouterr().out
+
+
+def test_a_longer_run_read_at_the_ablations_budget(tmp_path):
+    """--also adds the study's runs as a setting, --seeds keeps seeds 0 and 1, and
+    --horizon ppo=300000 reads a 500k-step run as a 300k one: seed 0 reached the
+    criterion at 180k (kept), seed 1 at 380k (not reached within 300k, where its rolling
+    score is that of the 30 episodes ended by then, all 0)."""
+    for seed, k in ((0, 10), (1, 30), (2, 5)):
+        write_run(tmp_path / "study", "ppo", "hammer", "impedance", seed, learns_after(k))
+    write_run(tmp_path / "ablation" / "paper", "ppo", "hammer", "impedance", 0, [0.1] * 30)
+    argv = [str(tmp_path / "ablation"), "--out", str(tmp_path / "out"), "--order", "paper"]
+    argv += ["--also", f"released={tmp_path / 'study'}", "--seeds", "0,1"]
+    assert main([*argv, "--horizon", "ppo=300000"]) == 0
+    rows = (tmp_path / "out" / "table.md").read_text().splitlines()
+    assert "| released | 0.18, * (0.00 at 0.3M) |" in rows
+    assert main(argv) == 0  # no horizon: as run
+    assert "| released | 0.18, 0.38 |" in (tmp_path / "out" / "table.md").read_text()

@@ -10,11 +10,17 @@ with its final rolling score (and its budget, or the steps done if it is still
 running); `curves.png` / `curves.pdf` plot each setting's median rolling score over
 seeds against environment steps, one panel per algorithm x task x controller.
 Settings are ordered as `--order` lists them (default: alphabetical).
+
+`--also NAME=DIR` adds the runs under DIR as setting NAME (e.g. the study's
+`profile=released` runs as the ablation's released row), `--seeds` keeps only those
+seeds, and `--horizon sac=150000` reads every longer run of an algorithm as if its
+budget had been that many steps (see `truncate`).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -30,21 +36,42 @@ from torchrl_actionspaces.analysis import (
     plt,
 )
 from torchrl_actionspaces.cli import run_cli
+from torchrl_actionspaces.config import parse_seeds
 from torchrl_actionspaces.defaults import ALGORITHMS
-from torchrl_actionspaces.errors import MissingInputError
-from torchrl_actionspaces.sweep import CONTROLLER_ORDER, EXTRA_CONTROLLERS
+from torchrl_actionspaces.errors import InputError, MissingInputError
+from torchrl_actionspaces.sweep import CONTROLLER_ORDER, EXTRA_CONTROLLERS, parse_frames
 
 
-def load_settings(root: Path, order: list[str] | None = None) -> dict[str, list[RunResult]]:
-    """{setting: its runs} for the subdirectories of `root` that hold runs."""
+def load_settings(
+    root: Path, order: list[str] | None = None, extra: dict[str, list[RunResult]] | None = None
+) -> dict[str, list[RunResult]]:
+    """{setting: its runs} for the subdirectories of `root` that hold runs, and `extra`."""
     if not root.is_dir():
         raise MissingInputError(f"{root} is not a directory")
     found = {p.name: find_runs([p])[0] for p in sorted(root.iterdir()) if p.is_dir()}
-    found = {name: runs for name, runs in found.items() if runs}
+    found = {name: runs for name, runs in {**found, **(extra or {})}.items() if runs}
     if not found:
         raise MissingInputError(f"no runs under {root}")
     names = [n for n in (order or []) if n in found] + [n for n in found if n not in (order or [])]
     return {name: found[name] for name in names}
+
+
+def truncate(run: RunResult, horizon: int) -> RunResult:
+    """`run` as a run with budget `horizon` would read: the episodes ended by then, its
+    steps to criterion if it reached it by then, complete if it ran that far."""
+    if run.budget <= horizon:
+        return run
+    kept = run.end_steps <= horizon
+    reached = run.steps_to_criterion
+    return dataclasses.replace(
+        run,
+        budget=horizon,
+        frames=min(run.frames, horizon),
+        complete=run.complete or run.frames >= horizon or reached is not None,
+        end_steps=run.end_steps[kept],
+        scores=run.scores[kept],
+        steps_to_criterion=reached if reached is not None and reached <= horizon else None,
+    )
 
 
 def seed_text(run: RunResult) -> str:
@@ -149,8 +176,32 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("root", type=Path, help="one subdirectory of runs per setting")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--order", help="comma-separated settings, in table order")
+    parser.add_argument(
+        "--also", action="append", default=[], metavar="NAME=DIR", help="DIR's runs as NAME"
+    )
+    parser.add_argument("--seeds", help='only these seeds, "0,1" or "0-1"')
+    parser.add_argument(
+        "--horizon", help='per algorithm "sac=150000": longer runs read as this budget'
+    )
     args = parser.parse_args(argv)
-    settings = load_settings(args.root, args.order and args.order.split(","))
+    try:
+        extra = {}
+        for item in args.also:
+            name, sep, path = item.partition("=")
+            if not sep or not name:
+                raise InputError(f"--also takes NAME=DIR, got {item!r}")
+            extra[name] = find_runs([Path(path)])[0]
+        horizons = parse_frames(args.horizon, list(ALGORITHMS))
+        seeds = parse_seeds(args.seeds) if args.seeds else None
+    except InputError as error:
+        parser.error(str(error))
+    order = args.order and args.order.split(",")
+    settings = load_settings(args.root, order, extra)
+    for name, runs in settings.items():
+        runs = [r for r in runs if seeds is None or r.seed in seeds]
+        settings[name] = [
+            r if horizons[r.algorithm] is None else truncate(r, horizons[r.algorithm]) for r in runs
+        ]
     args.out.mkdir(parents=True, exist_ok=True)
     text = table_markdown(settings)
     (args.out / "table.md").write_text(text + "\n")
