@@ -32,11 +32,13 @@ def test_a_longer_run_read_at_the_ablations_budget(tmp_path):
     score is that of the 30 episodes ended by then, all 0)."""
     for seed, k in ((0, 10), (1, 30), (2, 5)):
         write_run(tmp_path / "study", "ppo", "hammer", "impedance", seed, learns_after(k))
+    write_run(tmp_path / "study", "ppo", "pushing", "impedance", 0, learns_after(1))
     write_run(tmp_path / "ablation" / "paper", "ppo", "hammer", "impedance", 0, [0.1] * 30)
     argv = [str(tmp_path / "ablation"), "--out", str(tmp_path / "out"), "--order", "paper"]
-    argv += ["--also", f"released={tmp_path / 'study'}", "--seeds", "0,1"]
+    argv += ["--also", f"released={tmp_path / 'study'}", "--seeds", "0,1", "--tasks", "hammer"]
     assert main([*argv, "--horizon", "ppo=300000"]) == 0
     rows = (tmp_path / "out" / "table.md").read_text().splitlines()
     assert "| released | 0.18, * (0.00 at 0.3M) |" in rows
+    assert "pushing" not in "".join(rows)
     assert main(argv) == 0  # no horizon: as run
     assert "| released | 0.18, 0.38 |" in (tmp_path / "out" / "table.md").read_text()

@@ -12,9 +12,9 @@ seeds against environment steps, one panel per algorithm x task x controller.
 Settings are ordered as `--order` lists them (default: alphabetical).
 
 `--also NAME=DIR` adds the runs under DIR as setting NAME (e.g. the study's
-`profile=released` runs as the ablation's released row), `--seeds` keeps only those
-seeds, and `--horizon sac=150000` reads every longer run of an algorithm as if its
-budget had been that many steps (see `truncate`).
+`profile=released` runs as the ablation's released row), `--seeds` and `--tasks` keep
+only those seeds and tasks, and `--horizon sac=150000` reads every longer run of an
+algorithm as if its budget had been that many steps (see `truncate`).
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.config import parse_seeds
 from torchrl_actionspaces.defaults import ALGORITHMS
 from torchrl_actionspaces.errors import InputError, MissingInputError
-from torchrl_actionspaces.sweep import CONTROLLER_ORDER, EXTRA_CONTROLLERS, parse_frames
+from torchrl_actionspaces.sweep import CONTROLLER_ORDER, EXTRA_CONTROLLERS, parse_frames, parse_list
 
 
 def load_settings(
@@ -180,6 +180,7 @@ def main(argv: list[str] | None = None) -> int:
         "--also", action="append", default=[], metavar="NAME=DIR", help="DIR's runs as NAME"
     )
     parser.add_argument("--seeds", help='only these seeds, "0,1" or "0-1"')
+    parser.add_argument("--tasks", help="only these tasks, comma-separated")
     parser.add_argument(
         "--horizon", help='per algorithm "sac=150000": longer runs read as this budget'
     )
@@ -193,12 +194,15 @@ def main(argv: list[str] | None = None) -> int:
             extra[name] = find_runs([Path(path)])[0]
         horizons = parse_frames(args.horizon, list(ALGORITHMS))
         seeds = parse_seeds(args.seeds) if args.seeds else None
+        tasks = args.tasks and parse_list(args.tasks, TASK_ORDER, "task")
     except InputError as error:
         parser.error(str(error))
     order = args.order and args.order.split(",")
     settings = load_settings(args.root, order, extra)
     for name, runs in settings.items():
-        runs = [r for r in runs if seeds is None or r.seed in seeds]
+        runs = [
+            r for r in runs if (seeds is None or r.seed in seeds) and (not tasks or r.task in tasks)
+        ]
         settings[name] = [
             r if horizons[r.algorithm] is None else truncate(r, horizons[r.algorithm]) for r in runs
         ]

@@ -23,11 +23,12 @@ peg() { sweep --root "$ROOT/$1" --tasks peg_insertion --algorithms ppo --control
     --total-frames 1000000 "${@:2}"; }
 
 # in order of what the code reading suggests matters most
+# The rows "released" (PPO hammering, SAC hammering, PPO peg insertion with impedance)
+# are the study's profile=released runs, seeds 0 and 1 (docs/results/study, trained five
+# seeds per process; SAC read at 150k: ablation --horizon), not run again here.
 ppo paper                                              # the paper profile
 ppo ppo_lr released=ppo_lr                             # learning rate 1e-3
-ppo released profile=released                          # everything released
 sac sac_paper
-sac sac_released profile=released
 peg peg_paper
 peg peg_clearance_lr released=peg_clearance,ppo_lr
 peg peg_clearance released=peg_clearance
