@@ -156,6 +156,15 @@ def load_run(run_dir: Path) -> RunResult:
     )
 
 
+def shown(path: Path) -> str:
+    """`path` as the notes print it: relative to the working directory when inside it
+    (so a table made in a fresh clone reads the same), else absolute."""
+    try:
+        return str(path.relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def find_runs(paths: list[Path]) -> tuple[list[RunResult], list[str]]:
     """Every run directory (one holding summary.json or episodes.csv) under `paths`, and a
     note for each that could not be read."""
@@ -170,7 +179,9 @@ def find_runs(paths: list[Path]) -> tuple[list[RunResult], list[str]]:
         try:
             runs.append(load_run(run_dir))
         except (OSError, KeyError, ValueError, yaml.YAMLError) as error:
-            unreadable.append(f"unreadable, ignored: {run_dir} ({type(error).__name__}: {error})")
+            unreadable.append(
+                f"unreadable, ignored: {shown(run_dir)} ({type(error).__name__}: {error})"
+            )
     return runs, unreadable
 
 
@@ -271,11 +282,14 @@ def make_table(
             and run.seed in seeds
         )
         if not expected:
-            notes.append(f"not expected, ignored: {run.name} ({run.path})")
+            notes.append(f"not expected, ignored: {run.name} ({shown(run.path)})")
         elif run.key in by_key:
             kept = max(run, by_key[run.key], key=lambda r: r.frames)
             other = run if kept is by_key[run.key] else by_key[run.key]
-            notes.append(f"duplicate: {run.name} in {run.path} and {other.path}; kept {kept.path}")
+            notes.append(
+                f"duplicate: {run.name} in {shown(run.path)} and {shown(other.path)}; "
+                f"kept {shown(kept.path)}"
+            )
             by_key[run.key] = kept
         else:
             by_key[run.key] = run
@@ -299,7 +313,7 @@ def make_table(
                         )
                         notes.append(
                             f"incomplete ({status}): {name} at {run.frames / 1e6:.3g}M of "
-                            f"{run.budget / 1e6:.3g}M steps ({run.path})"
+                            f"{run.budget / 1e6:.3g}M steps ({shown(run.path)})"
                         )
                         if reached is None:
                             continue
