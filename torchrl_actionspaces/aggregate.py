@@ -196,7 +196,10 @@ def plot_profiles(table: Table, out: Path) -> list[Path]:
         ax.set_xlabel("environment steps tau (millions)")
         ax.set_ylim(0, 1.02)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper left")
+        if ax.get_lines():
+            ax.legend(fontsize=8, loc="upper left")
+        else:
+            ax.text(0.5, 0.5, "no runs", ha="center", va="center", transform=ax.transAxes)
     axes[0, 0].set_ylabel("fraction of runs at criterion by tau")
     fig.tight_layout()
     paths = [out / "profiles.png", out / "profiles.pdf"]

@@ -1,0 +1,52 @@
+"""Regenerate the study's tables and paste them into the results page.
+
+    python docs/results/update_page.py
+
+Runs the analysis over the committed runs (docs/results/study) into
+docs/results/study/analysis, writes the profile's settings (study/settings.md), and
+replaces each `<!-- name -->` ... `<!-- /name -->` block of docs/results/README.md with
+the generated file of that name (table.md, aggregate.md; headings one level down, the
+missing runs counted instead of listed). The hand-written text between the blocks
+stays as it is.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+from torchrl_actionspaces import analysis, profiles
+
+RESULTS = Path(__file__).resolve().parent
+STUDY = RESULTS / "study"
+ALGORITHMS, TASKS = ["ppo", "sac"], ["peg_insertion", "hammer", "pushing"]
+CONTROLLERS = ["impedance", "inverse_dynamics", "joint_pd", "torque"]
+EXPECTED = ["--algorithms", ",".join(ALGORITHMS), "--tasks", ",".join(TASKS)]
+EXPECTED += ["--controllers", ",".join(CONTROLLERS), "--seeds", "0-4"]
+
+
+def main() -> None:
+    os.chdir(RESULTS.parents[1])  # the repository: the tables' notes name paths from it
+    out = STUDY / "analysis"
+    analysis.main(["docs/results/study", "--out", "docs/results/study/analysis", *EXPECTED])
+    settings = profiles.profile_markdown("released", ALGORITHMS, TASKS, CONTROLLERS)
+    (STUDY / "settings.md").write_text(settings)
+    page = (RESULTS / "README.md").read_text()
+    for name in ("table.md", "aggregate.md"):
+        body = (out / name).read_text().split("\n", 1)[1].strip()  # without its title
+        lines = body.splitlines()
+        missing = [line for line in lines if line.startswith("- missing: ")]
+        lines = [line for line in lines if line not in missing]
+        if missing:  # listed in study/analysis/table.md; here only their number
+            lines.append(f"- {len(missing)} runs missing, listed in `study/analysis/table.md`")
+        body = "\n".join("#" + line if line.startswith("## ") else line for line in lines)
+        begin, end = f"<!-- {name} -->\n", f"<!-- /{name} -->"
+        block = begin + body + "\n" + end
+        page = re.sub(f"{re.escape(begin)}.*?{re.escape(end)}", lambda _: block, page, flags=re.S)
+    (RESULTS / "README.md").write_text(page)
+    print(f"updated {RESULTS / 'README.md'}")
+
+
+if __name__ == "__main__":
+    main()

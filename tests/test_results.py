@@ -1,0 +1,88 @@
+"""The committed study (docs/results/study): its table is what the analysis makes of the
+committed runs, the results page shows that table, and every one of the 120 runs is
+accounted for: reached the criterion, used its whole budget, or listed as missing."""
+
+import json
+from pathlib import Path
+
+from torchrl_actionspaces import analysis, profiles
+from torchrl_actionspaces.sweep import STUDY_FRAMES
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results"
+STUDY = RESULTS / "study"
+# the study's expected runs, as the results page's command gives them
+EXPECTED = [
+    "--algorithms",
+    "ppo,sac",
+    "--tasks",
+    "peg_insertion,hammer,pushing",
+    "--controllers",
+    "impedance,inverse_dynamics,joint_pd,torque",
+    "--seeds",
+    "0-4",
+]
+COMMAND = (
+    "python -m torchrl_actionspaces.analysis docs/results/study --out docs/results/study/analysis"
+)
+
+
+def test_the_committed_tables_are_what_the_committed_runs_give(tmp_path, monkeypatch):
+    """The page's regeneration command, run here, writes the committed table.md,
+    table.tex and aggregate.md byte for byte."""
+    monkeypatch.chdir(ROOT)
+    assert analysis.main(["docs/results/study", "--out", str(tmp_path), *EXPECTED]) == 0
+    for name in ("table.md", "table.tex", "aggregate.md"):
+        assert (tmp_path / name).read_text() == (STUDY / "analysis" / name).read_text(), name
+    settings = profiles.profile_markdown(
+        "released",
+        ["ppo", "sac"],
+        ["peg_insertion", "hammer", "pushing"],
+        ["impedance", "inverse_dynamics", "joint_pd", "torque"],
+    )
+    assert settings == (STUDY / "settings.md").read_text()
+
+
+def test_the_results_page_shows_the_committed_table_and_its_command():
+    page = (RESULTS / "README.md").read_text()
+    assert COMMAND in page and " ".join(EXPECTED[:2]) in page
+    for name in ("table.md", "aggregate.md"):
+        rows = [
+            line
+            for line in (STUDY / "analysis" / name).read_text().splitlines()
+            if line.startswith("|") or line.startswith("- ")
+        ]
+        missing = [row for row in rows if row not in page and not row.startswith("- missing")]
+        assert rows and not missing, missing[:3]
+    for figure in ("curves.png", "curves.pdf", "profiles.png", "profiles.pdf"):
+        assert (STUDY / "analysis" / figure).stat().st_size > 10_000, figure
+
+
+def test_every_run_is_accounted_for():
+    """Each of the 120 runs is committed and reached the criterion or used its whole
+    budget (PPO 1M, SAC 500k, profile=released), or is listed as missing in the table's
+    notes; nothing but small text files and figures is committed."""
+    runs, unreadable = analysis.find_runs([STUDY])
+    assert not unreadable
+    table = analysis.make_table(
+        runs,
+        ["ppo", "sac"],
+        ["peg_insertion", "hammer", "pushing"],
+        ["impedance", "inverse_dynamics", "joint_pd", "torque"],
+        [0, 1, 2, 3, 4],
+    )
+    committed = {run.key: run for run in table.runs}
+    for run in committed.values():
+        summary = json.loads((run.path / "summary.json").read_text())
+        assert summary["stop_reason"] in ("criterion", "budget"), run.name
+        if summary["stop_reason"] == "budget":
+            assert run.frames >= STUDY_FRAMES[run.algorithm], run.name
+        else:
+            assert run.steps_to_criterion == summary["steps_to_criterion"] is not None
+        config = (run.path / "config.yaml").read_text()
+        assert "profile: released" in config and "stop_at_criterion: true" in config
+    missing = {note.removeprefix("missing: ") for note in table.notes if note.startswith("missing")}
+    assert len(committed) + len(missing) == 120
+    assert all(note.startswith("missing: ") for note in table.notes), table.notes
+    suffixes = {path.suffix for path in STUDY.rglob("*") if path.is_file()}
+    assert suffixes <= {".yaml", ".json", ".gz", ".csv", ".md", ".tex", ".png", ".pdf"}
