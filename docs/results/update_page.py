@@ -4,7 +4,7 @@
 
 Runs the analysis over the committed runs (docs/results/study) into
 docs/results/study/analysis, writes the profile's settings (study/settings.md), and
-replaces each `<!-- name -->` ... `<!-- /name -->` block of docs/results/README.md with
+replaces what is between `<!-- name -->` and `<!-- /name -->` of docs/results/README.md with
 the generated file of that name (table.md, aggregate.md; headings one level down, the
 missing runs counted instead of listed). The hand-written text between the blocks
 stays as it is.
@@ -13,7 +13,6 @@ stays as it is.
 from __future__ import annotations
 
 import os
-import re
 from pathlib import Path
 
 from torchrl_actionspaces import analysis, profiles
@@ -42,8 +41,8 @@ def main() -> None:
             lines.append(f"- {len(missing)} runs missing, listed in `study/analysis/table.md`")
         body = "\n".join("#" + line if line.startswith("## ") else line for line in lines)
         begin, end = f"<!-- {name} -->\n", f"<!-- /{name} -->"
-        block = begin + body + "\n" + end
-        page = re.sub(f"{re.escape(begin)}.*?{re.escape(end)}", lambda _: block, page, flags=re.S)
+        start, stop = page.index(begin) + len(begin), page.index(end)
+        page = page[:start] + body + "\n" + page[stop:]
     (RESULTS / "README.md").write_text(page)
     print(f"updated {RESULTS / 'README.md'}")
 
