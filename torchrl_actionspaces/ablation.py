@@ -34,6 +34,7 @@ from torchrl_actionspaces.analysis import (
     curve_band,
     find_runs,
     plt,
+    save_figure,
 )
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.config import parse_seeds
@@ -162,11 +163,7 @@ def plot(settings: dict[str, list[RunResult]], out: Path) -> list[Path]:
         fontsize=7,
     )
     fig.tight_layout(rect=(0, 0.06, 1, 1))
-    paths = [out / "curves.png", out / "curves.pdf"]
-    for path in paths:
-        fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return paths
+    return save_figure(fig, [out / "curves.png", out / "curves.pdf"], dpi=110)
 
 
 def main(argv: list[str] | None = None) -> int:

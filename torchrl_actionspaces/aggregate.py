@@ -35,6 +35,7 @@ from torchrl_actionspaces.analysis import (  # noqa: E402
     GRID_POINTS,
     TASK_LABELS,
     Table,
+    save_figure,
 )
 
 PI_RESAMPLES = 2_000
@@ -202,11 +203,7 @@ def plot_profiles(table: Table, out: Path) -> list[Path]:
             ax.text(0.5, 0.5, "no runs", ha="center", va="center", transform=ax.transAxes)
     axes[0, 0].set_ylabel("fraction of runs at criterion by tau")
     fig.tight_layout()
-    paths = [out / "profiles.png", out / "profiles.pdf"]
-    for path in paths:
-        fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return paths
+    return save_figure(fig, [out / "profiles.png", out / "profiles.pdf"])
 
 
 def accounting_markdown(table: Table) -> str:

@@ -410,6 +410,16 @@ def comparison_markdown(table: Table, reference: Table, where: Path) -> str:
 
 
 # --- the curves --------------------------------------------------------------------------
+def save_figure(fig, paths: list[Path], dpi: int = 120) -> list[Path]:
+    """Write `fig` to each of `paths` (PNG, PDF), the PDF without its creation date, so
+    the same data gives the same bytes (and a regenerated figure no new commit)."""
+    for path in paths:
+        metadata = {"CreationDate": None} if path.suffix == ".pdf" else {}
+        fig.savefig(path, dpi=dpi, metadata=metadata)
+    plt.close(fig)
+    return paths
+
+
 def curve_band(
     runs: list[RunResult], grid: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -468,11 +478,7 @@ def plot_curves(table: Table, out: Path) -> list[Path]:
         legend.update(zip(*reversed(ax.get_legend_handles_labels()), strict=True))
     fig.legend(legend.values(), legend.keys(), loc="lower center", ncol=len(legend))
     fig.tight_layout(rect=(0, 0.12 / rows, 1, 1))
-    paths = [out / "curves.png", out / "curves.pdf"]
-    for path in paths:
-        fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return paths
+    return save_figure(fig, [out / "curves.png", out / "curves.pdf"])
 
 
 # --- command line ------------------------------------------------------------------------
