@@ -169,6 +169,18 @@ def test_curve_band_is_the_median_and_quartiles_over_seeds(tmp_path):
     assert np.isnan(median[[0, 1, 5]]).all()
 
 
+def test_a_seed_stopped_at_the_criterion_holds_its_last_value(tmp_path):
+    """Seed 0 reaches the criterion after 18 episodes and stops (complete, 20 episodes);
+    seed 1 runs 40 episodes at 0.5. Past seed 0's last episode the median stays the mean
+    of 1.0 and 0.5 (seed 0 held), where a median over seed 1 alone would read 0.5."""
+    write_run(tmp_path, "ppo", "hammer", "impedance", 0, learns_after(10, n=20))
+    write_run(tmp_path, "ppo", "hammer", "impedance", 1, [0.5] * 40)
+    runs, _ = find_runs([tmp_path])
+    assert [r.steps_to_criterion for r in runs] == [18 * STEP, None]
+    median, _, _ = analysis.curve_band(runs, np.array([300_000.0, 400_000.0]))
+    np.testing.assert_allclose(median, 0.75)
+
+
 def test_nothing_found_is_an_error(tmp_path):
     with pytest.raises(SystemExit):
         analysis.main([str(tmp_path), "--out", str(tmp_path / "out")])

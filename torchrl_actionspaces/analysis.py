@@ -424,13 +424,17 @@ def curve_band(
     runs: list[RunResult], grid: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Median, 25th and 75th percentile over `runs` of the rolling score on `grid` (NaN
-    where no run has a value: before its first full window or past its last episode)."""
+    where no run has a value: before its first full window or past its last episode). A
+    complete run that reached the criterion (it may have stopped there) holds its last
+    value to the end of the grid, so that the median is not over the slower seeds only."""
     curves = np.full((len(runs), len(grid)), np.nan)
     for i, run in enumerate(runs):
         steps, rolling = run.rolling()
         if len(steps):
             last = np.r_[steps[1:] != steps[:-1], True]  # the value after each step's episodes
-            curves[i] = np.interp(grid, steps[last], rolling[last], left=np.nan, right=np.nan)
+            held = run.complete and run.steps_to_criterion is not None
+            right = rolling[-1] if held else np.nan
+            curves[i] = np.interp(grid, steps[last], rolling[last], left=np.nan, right=right)
     covered = ~np.isnan(curves).all(axis=0)
     median, low, high = (np.full(len(grid), np.nan) for _ in range(3))
     if covered.any():
