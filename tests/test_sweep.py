@@ -293,6 +293,7 @@ def test_a_regrouping_process_is_followed_by_one_for_the_rest_and_seeds_publish(
     ]
     assert set(codes.values()) == {0} and out.count("started  ") == 3
     assert "started  ppo/hammer/torque/seeds 1,2 (resume)" in out
+    assert "criterion seed 0 not reached, seed 1 goes on from 100, seed 2 goes on" in out
     assert "resume=true" in (spec.cell_dir / "run_seeds2.log").read_text()
     reasons = [json.loads((spec.run_dir(k) / "summary.json").read_text()) for k in range(3)]
     assert [r["stop_reason"] for r in reasons] == ["criterion", "criterion", "budget"]

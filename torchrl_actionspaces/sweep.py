@@ -183,6 +183,8 @@ class RunSpec:
             summary = self.summary(seed)
             if summary is None:
                 parts.append(f"seed {seed} no summary")
+            elif summary.get("stop_reason") == "regroup":
+                parts.append(f"seed {seed} goes on from {summary['frames']}")
             elif not summary["complete"]:
                 parts.append(f"seed {seed} stopped at {summary['frames']}")
             else:
