@@ -60,20 +60,20 @@ def main(argv: list[str]) -> list[dict]:
     agents = PPOAgents(actors, critics)
     optim = torch.optim.Adam(agents.parameters(), lr=cfg["lr"], eps=1e-5)
 
-    # --- resume, checkpoints ---------------------------------------------------------
-    components = {"agents": agents, "optim": optim, "generators": generators, "env": EnvState(env)}
+    # --- collector; resume (after the collector's first reset), checkpoints ------------
+    collector = make_collector(
+        cfg, "ppo", env, PPOAgentsPolicy(agents, generators), cfg["total_frames"], len(seeds)
+    )
+    components = {
+        "agents": agents,
+        "optim": optim,
+        "generators": generators,
+        "env": EnvState(env, None if cfg["num_collectors"] else collector),
+    }
     if cfg["resume"]:
         run.resume(components)
 
     # --- training loop -------------------------------------------------------------------
-    collector = make_collector(
-        cfg,
-        "ppo",
-        env,
-        PPOAgentsPolicy(agents, generators),
-        cfg["total_frames"] - run.frames,
-        num_agents=len(seeds),
-    )
     num_agents = len(seeds)
     video = TrainingVideo(cfg, "ppo", run, agents, env)  # every video_interval steps
     run.install_signal_handlers()

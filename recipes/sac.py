@@ -63,28 +63,28 @@ def main(argv: list[str]) -> list[dict]:
     low, high = env.action_spec.space.low, env.action_spec.space.high
     policy = SACAgentsPolicy(agents, generators, (high + low) / 2, (high - low) / 2)
 
-    # --- resume, checkpoints ---------------------------------------------------------
-    components = {
-        "agents": agents,
-        "optim": optim,
-        "generators": generators,
-        "buffer": buffer,
-        "env": EnvState(env),
-    }
-    if cfg["resume"]:
-        run.resume(components)
-
-    # --- training loop: one step of every agent's world, then one update of each -------
+    # --- collector; resume (after the collector's first reset), checkpoints ------------
     collector = make_collector(
         cfg,
         "sac",
         env,
         policy,
-        cfg["total_frames"] - run.frames,
+        cfg["total_frames"],
         num_agents=num_agents,
         # in-process: no trajectory ids, and no copy of each batch (used before the next)
         **({} if cfg["num_collectors"] else {"track_traj_ids": False, "return_same_td": True}),
     )
+    components = {
+        "agents": agents,
+        "optim": optim,
+        "generators": generators,
+        "buffer": buffer,
+        "env": EnvState(env, None if cfg["num_collectors"] else collector),
+    }
+    if cfg["resume"]:
+        run.resume(components)
+
+    # --- training loop: one step of every agent's world, then one update of each -------
     video = TrainingVideo(cfg, "sac", run, agents, env)  # every video_interval steps
     run.install_signal_handlers()
     run.progress()

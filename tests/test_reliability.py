@@ -161,18 +161,22 @@ def test_signal_checkpoints_exits_cleanly_and_resumes(tmp_path, signum):
 
 def test_corrupt_checkpoint_falls_back_to_the_previous_one(tmp_path):
     """A truncated newest checkpoint is detected (with a warning) and the previous one
-    is used: the resumed run continues from the older frame count."""
+    is used: the resumed run continues from the older checkpoint (its wall time, marked
+    here) and redoes the lost steps exactly (the lost checkpoint's parameters again)."""
     run("ppo", tmp_path, "total_frames=2048", "checkpoint_interval=1024")
     newest, older = sorted(tmp_path.glob("seed0/checkpoints/ckpt_*.pt"))[::-1]
+    lost = torch.load(newest, weights_only=False)
     newest.write_bytes(newest.read_bytes()[:1000])
+    marked = torch.load(older, weights_only=False)
+    torch.save({**marked, "wall_time_s": 1e6}, older)
     with pytest.warns(UserWarning, match="unreadable"):
-        resumed = run("ppo", tmp_path, "total_frames=3072", "resume=true")
-    assert resumed["frames"] == 3072
-    # episodes restart at the resumed frame count: the first new one ends 4 envs x 30
-    # steps after 1024 (first-run episodes end at multiples of 120)
-    ends = [int(e["end_step"]) for e in read_episodes(tmp_path / "seed0")]
-    assert 1024 + 120 in ends and ends == sorted(ends)
-    assert not [e for e in ends if 1024 < e < 1144]
+        resumed = run(
+            "ppo", tmp_path, "total_frames=3072", "checkpoint_interval=1024", "resume=true"
+        )
+    assert resumed["frames"] == 3072 and resumed["wall_time_s"] > 1e6
+    redone = torch.load(newest, weights_only=False)
+    assert redone["frames"] == 2048
+    assert all(torch.equal(v, lost["agents"][k]) for k, v in redone["agents"].items())
 
 
 # --- determinism --------------------------------------------------------------------------

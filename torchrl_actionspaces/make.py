@@ -115,9 +115,10 @@ def make_collector(
     num_agents: int = 1,
     **kwargs,
 ) -> Collector:
-    """A TorchRL Collector for `total_frames` more steps per agent (`cfg["frames_per_batch"]`
-    per agent in each batch): on `env` in this process, or, for one agent, with
-    `cfg["num_collectors"]` worker processes, each building its own env with its own seed."""
+    """A TorchRL Collector for at most `total_frames` steps per agent (`cfg["frames_per_batch"]`
+    per agent in each batch; a resumed run stops it at its budget): on `env` in this
+    process, or, for one agent, with `cfg["num_collectors"]` worker processes, each
+    building its own env with its own seed."""
     workers = cfg["num_collectors"]
     if workers and num_agents > 1:
         raise InputError(

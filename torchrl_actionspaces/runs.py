@@ -25,6 +25,8 @@ import numpy as np
 import torch
 import yaml
 from tensordict import TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.envs import TransformedEnv
 from tqdm import tqdm
 
 from torchrl_actionspaces.algorithms.ensemble import PerAgent, agent_slice, stack_agents
@@ -78,6 +80,24 @@ def stable_mask(unstable: torch.Tensor, values: dict[str, torch.Tensor]) -> torc
     return keep
 
 
+def optimizer_template(optim: torch.optim.Optimizer, saved: dict) -> dict:
+    """`optim`'s state_dict with the per-parameter state that `saved` (an agent's slice of
+    it) holds, to stack agents' checkpoints into: a fresh optimiser has none, so its own
+    state_dict cannot say which entries are per agent. That of a copy over copies of the
+    parameters after one step with zero gradients (on the parameters `saved` has state
+    for: those that had gradients); `optim` itself is not touched."""
+    groups, index = [], 0
+    for group in optim.param_groups:
+        params = [p.detach().clone().requires_grad_(True) for p in group["params"]]
+        for p in params:
+            p.grad = torch.zeros_like(p) if index in saved["state"] else None
+            index += 1
+        groups.append({**group, "params": params})
+    twin = type(optim)(groups)
+    twin.step()
+    return twin.state_dict()
+
+
 def checkpoint_frame_counts(seed_dir: Path) -> set[int]:
     """The frame counts of a seed directory's checkpoints (checkpoints/ckpt_<frames>.pt)."""
     return {int(p.stem.removeprefix("ckpt_")) for p in (seed_dir / "checkpoints").glob("ckpt_*.pt")}
@@ -112,23 +132,53 @@ def seed_everything(seed: int) -> None:
 
 
 class EnvState:
-    """The checkpointable state of a training env: each agent block's generator (start
-    states, task randomisation) and the transforms' state (observation normalisation,
-    which runs only with one agent), as a component for AgentRuns."""
+    """The checkpointable state of a training env, per agent block of worlds, as a
+    component for AgentRuns: each block's generator (start states, task randomisation),
+    its worlds (`ArmTaskEnv.world_state`: physics, episode step counts, flags) and the
+    rows of the in-process collector's carried TensorDict (the observation the next
+    step acts on, the episode returns so far); and the transforms' state (observation
+    normalisation, which runs only with one agent). Loaded into the env after the
+    collector's first reset, it continues every episode where the checkpoint left it.
 
-    def __init__(self, env) -> None:
-        self.env = env
+    Args:
+        env: the training env.
+        collector: the Collector stepping `env` in this process; None with worker
+            processes (their worlds are not checkpointed: they start afresh on resume).
+    """
+
+    def __init__(self, env: TransformedEnv, collector: Collector | None = None) -> None:
+        self.env, self.collector = env, collector
+
+    def _blocks(self, num_agents: int) -> list[range]:
+        size = self.env.base_env.num_envs // num_agents
+        return [range(k * size, (k + 1) * size) for k in range(num_agents)]
 
     def state_dict(self) -> dict:
-        blocks = self.env.base_env.rng_state()
-        return {
-            "rng": PerAgent(blocks),
-            "transform": PerAgent([self.env.transform.state_dict()] * len(blocks)),
+        base = self.env.base_env
+        rngs = base.rng_state()
+        state = {
+            "rng": PerAgent(rngs),
+            "transform": PerAgent([self.env.transform.state_dict()] * len(rngs)),
         }
+        if self.collector is not None:
+            blocks = self._blocks(len(rngs))
+            # the collector's trajectory ids are its own bookkeeping, not the episodes'
+            carried = self.collector._carrier.exclude("collector")
+            state["worlds"] = PerAgent([base.world_state(block) for block in blocks])
+            state["carried"] = PerAgent(
+                [carried[block.start : block.stop].clone() for block in blocks]
+            )
+        return state
 
     def load_state_dict(self, state: dict) -> None:
-        self.env.base_env.set_rng_state(list(state["rng"]))
+        base = self.env.base_env
+        base.set_rng_state(list(state["rng"]))
         self.env.transform.load_state_dict(state["transform"][0])
+        if self.collector is not None:
+            blocks = self._blocks(len(state["rng"]))
+            for block, worlds in zip(blocks, state["worlds"], strict=True):
+                base.set_world_state(block, worlds)
+            self.collector._carrier.update(torch.cat(list(state["carried"])))
 
 
 class AgentRuns:
@@ -269,7 +319,10 @@ class AgentRuns:
                 f"no frame count with a readable checkpoint for every seed in {self.dir}"
             )
         for name, component in components.items():
-            template = component.state_dict()
+            if isinstance(component, torch.optim.Optimizer):
+                template = optimizer_template(component, payloads[0][name])
+            else:
+                template = component.state_dict()
             component.load_state_dict(stack_agents([p[name] for p in payloads], template))
         self.frames = self._last_checkpoint = payloads[0]["frames"]
         self.wall_time_s = payloads[0]["wall_time_s"]

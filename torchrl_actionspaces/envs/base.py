@@ -80,6 +80,8 @@ class ArmTaskEnv(EnvBase):
     observation_size: int
     # impedance action scales of the task: position (m), rotation (rad), position frame
     impedance_scales: tuple[float, float, str] = (0.9, 0.3, "world")
+    # task arrays with one row per world that describe its episode (checkpointed)
+    world_records: tuple[str, ...] = ()
     batch_locked = True
 
     def __init__(
@@ -445,6 +447,38 @@ class ArmTaskEnv(EnvBase):
         self._rngs = [np.random.default_rng(s) for s in seeds]
         self._block_size = self.num_envs // len(seeds)
         self.rng = self._rngs[0]
+
+    def world_state(self, indices: Sequence[int]) -> dict[str, np.ndarray]:
+        """Everything the future of the worlds `indices` depends on, as arrays with one
+        row per world: the MuJoCo integration state (positions, velocities, controls,
+        solver warm start, mocap poses), divergence warnings, the episode's substep
+        count, the reward summed since the last output, the finished and unstable flags,
+        and the task's `world_records`."""
+        index = np.asarray(list(indices), dtype=np.int64)
+        state = {
+            "physics": self.batch.state[index].copy(),
+            "warning": self.batch.warning[index].copy(),
+            "substep_count": self._substep_count[index].copy(),
+            "reward_sum": self._reward_sum[index].copy(),
+            "finished": self._finished[index].copy(),
+            "unstable": self._unstable[index].copy(),
+        }
+        for name in self.world_records:
+            state[name] = getattr(self, name)[index].copy()
+        return state
+
+    def set_world_state(self, indices: Sequence[int], state: dict[str, np.ndarray]) -> None:
+        """Put the worlds `indices` in `state` (from `world_state`, one row per world)."""
+        index = np.asarray(list(indices), dtype=np.int64)
+        self.batch.state[index] = state["physics"]
+        self.batch.warning[index] = state["warning"]
+        self._substep_count[index] = state["substep_count"]
+        self._reward_sum[index] = state["reward_sum"]
+        self._finished[index] = state["finished"]
+        self._unstable[index] = state["unstable"]
+        for name in self.world_records:
+            getattr(self, name)[index] = state[name]
+        self.batch.forward(ids=index, stage=_STAGE_VEL)
 
     def rng_state(self) -> list[dict]:
         """The state of each block's generator (for checkpoints)."""

@@ -199,6 +199,7 @@ class PegInsertionEnv(ArmTaskEnv):
     observation_size = 29
     # impedance: 0.3 m and 0.1 rad per unit action, position delta in the peg-tip frame
     impedance_scales = (0.3, 0.1, "tool")
+    world_records = ("aligned_q", "hole_pos", "hole_quat")
 
     def __init__(
         self,
