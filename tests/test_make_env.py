@@ -139,3 +139,32 @@ def test_policy_step_reward_is_the_sum_of_its_substep_rewards_times_dt(task):
     steps = np.array(recorded)
     expected = 0.01 * np.array([steps[:, 0].sum(), steps[:4, 1].sum()])
     np.testing.assert_allclose(td["next", "reward"][:, 0].numpy(), expected, rtol=1e-6)
+
+
+@pytest.mark.parametrize("aggregation", ["sum", "mean", "last"])
+def test_reward_aggregation_takes_torchrl_multiaction_names(aggregation):
+    """reward_aggregation (TorchRL MultiAction's names) combines a policy step's substep
+    rewards r dt: "sum" (the default), "mean" over the substeps the world ran, "last"
+    the last one's. A world that diverges in substep 5 ran 5 substeps, the 5th worth 0."""
+    env = make_env("hammer", "joint_pd", num_envs=2, seed=0, reward_aggregation=aggregation)
+    base = env.base_env
+    substep, recorded = base.substep, []
+
+    def recording_substep(torque):
+        if len(recorded) == 4:
+            base.qvel[1, :7] = 1e15
+        substep(torque)
+        recorded.append(0.01 * base._substep_reward())
+
+    base.substep = recording_substep
+    td = env.step(env.reset().set("action", torch.tensor([[0.3] * 7, [-0.2] * 7])))
+    assert td["next", "unstable"][:, 0].tolist() == [False, True]
+    steps = np.array(recorded)
+    expected = {
+        "sum": [steps[:, 0].sum(), steps[:4, 1].sum()],
+        "mean": [steps[:, 0].mean(), steps[:4, 1].sum() / 5],
+        "last": [steps[-1, 0], 0.0],
+    }[aggregation]
+    np.testing.assert_allclose(td["next", "reward"][:, 0].numpy(), expected, rtol=1e-6)
+    with pytest.raises(ValueError, match="valid: sum, mean, last"):
+        make_env("hammer", "joint_pd", reward_aggregation="stack")

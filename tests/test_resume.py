@@ -57,16 +57,24 @@ def assert_identical(a, b, where: str = "") -> None:
         assert a == b, where
 
 
-@pytest.mark.parametrize("seeds", ["0", "0,1"])
-@pytest.mark.parametrize("name", ["ppo", "sac"])
-def test_resumed_run_is_bit_identical_to_one_run(tmp_path, name, seeds):
+@pytest.mark.parametrize(
+    ("name", "seeds", "task"),
+    [
+        ("ppo", "0", "hammer"),
+        ("ppo", "0,1", "hammer"),
+        ("sac", "0", "hammer"),
+        ("sac", "0,1", "hammer"),
+        ("ppo", "0,1", "peg_insertion"),  # random hole poses: the generators and records
+    ],
+)
+def test_resumed_run_is_bit_identical_to_one_run(tmp_path, name, seeds, task):
     """Stopped at N and resumed to 2N, a run has the same episodes and the same
     parameters, optimiser, generators, replay buffer and env state at 2N, bit for bit,
     as one run to 2N, for each of its seeds."""
     n = CHECKPOINT[name]
-    train(name, tmp_path / "whole", seeds, 2 * n)
-    train(name, tmp_path / "split", seeds, n)
-    train(name, tmp_path / "split", seeds, 2 * n, "resume=true")
+    train(name, tmp_path / "whole", seeds, 2 * n, f"task={task}")
+    train(name, tmp_path / "split", seeds, n, f"task={task}")
+    train(name, tmp_path / "split", seeds, 2 * n, f"task={task}", "resume=true")
     for seed in map(int, seeds.split(",")):
         whole = read_episodes(tmp_path / "whole" / f"seed{seed}")
         split = read_episodes(tmp_path / "split" / f"seed{seed}")

@@ -45,6 +45,7 @@ _WARNING_COUNT = 1
 OBS_JOINT_SCALE = 10.0
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 _STATE_INTEGRATION = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+REWARD_AGGREGATIONS = ("sum", "mean", "last")
 
 
 class ArmTaskEnv(EnvBase):
@@ -71,6 +72,9 @@ class ArmTaskEnv(EnvBase):
         robot_friction, tool_friction, scene_friction: sliding friction coefficient of
             the arm's, the tool's and the scene's geoms; None keeps the model's (MuJoCo's
             1.0 where the scene sets none). A contact uses the larger of its two geoms'.
+        reward_aggregation: how an output's reward combines the substep rewards r dt
+            since the last output, with TorchRL's `MultiAction` names: "sum" (the
+            paper's), "mean" (over the substeps the world ran) or "last".
     """
 
     scene: str
@@ -98,6 +102,7 @@ class ArmTaskEnv(EnvBase):
         robot_friction: float | None = None,
         tool_friction: float | None = None,
         scene_friction: float | None = None,
+        reward_aggregation: str = "sum",
     ) -> None:
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
             raise InputError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -122,6 +127,11 @@ class ArmTaskEnv(EnvBase):
         limit = np.broadcast_to(np.asarray(limit, dtype=np.float64), (NUM_JOINTS,)).copy()
         if not (np.isfinite(limit).all() and (limit > 0).all()):
             raise ValueError(f"torque_limit_nm must be positive and finite, got {torque_limit_nm}")
+        if reward_aggregation not in REWARD_AGGREGATIONS:
+            raise InputError(
+                f"unknown reward_aggregation {reward_aggregation!r}; valid: "
+                f"{', '.join(REWARD_AGGREGATIONS)}"
+            )
         friction = {"robot": robot_friction, "tool": tool_friction, "scene": scene_friction}
         for part, value in friction.items():
             if value is not None and not value >= 0:
@@ -150,7 +160,10 @@ class ArmTaskEnv(EnvBase):
         self._cvel = self.batch.bind("cvel")
         self._subtree_com = self.batch.bind("subtree_com")
         self._substep_count = np.zeros(num_envs, dtype=np.int64)
+        self.reward_aggregation = reward_aggregation
         self._reward_sum = np.zeros(num_envs)
+        self._reward_last = np.zeros(num_envs)  # with reward_aggregation="last"
+        self._output_substeps = np.zeros(num_envs, dtype=np.int64)  # count at the last output
         self._finished = np.zeros(num_envs, dtype=bool)
         self._unstable = np.zeros(num_envs, dtype=bool)
         self._setup()
@@ -229,6 +242,11 @@ class ArmTaskEnv(EnvBase):
         else:
             count[active] += 1
             reward_sum[active] += reward[active]
+        if self.reward_aggregation == "last":
+            if active is None:
+                self._reward_last[:] = reward
+            else:
+                self._reward_last[active] = reward[active]
         finished |= count >= self.episode_substeps
         if unstable is not None:
             finished |= unstable
@@ -344,16 +362,26 @@ class ArmTaskEnv(EnvBase):
         )
 
     def raw_output(self) -> dict[str, np.ndarray]:
-        """Every world's observation, metric, reward summed since the last output (then
-        reset), `finished` and `unstable` flags, as arrays with a leading num_envs axis."""
+        """Every world's observation, metric, reward of the substeps since the last output
+        (their sum, mean or last, `reward_aggregation`; then reset), `finished` and
+        `unstable` flags, as arrays with a leading num_envs axis."""
+        if self.reward_aggregation == "sum":
+            reward = self._reward_sum.copy()
+        elif self.reward_aggregation == "mean":  # a world that did not run gets 0
+            ran = self._substep_count - self._output_substeps
+            reward = self._reward_sum / np.maximum(ran, 1)
+        else:
+            reward = self._reward_last.copy()
         out = {
             "observation": self._observation(),
             "metric": self._metric(),
-            "reward": self._reward_sum.copy(),
+            "reward": reward,
             "finished": self._finished.copy(),
             "unstable": self._unstable.copy(),
         }
         self._reward_sum[:] = 0.0
+        self._reward_last[:] = 0.0
+        self._output_substeps[:] = self._substep_count
         return out
 
     def _output(self, with_reward: bool) -> TensorDictBase:
@@ -418,6 +446,8 @@ class ArmTaskEnv(EnvBase):
             self.batch.forward(ids=index, stage=_STAGE_VEL)
         self._substep_count[index] = 0
         self._reward_sum[index] = 0.0
+        self._reward_last[index] = 0.0
+        self._output_substeps[index] = 0
         self._finished[index] = False
         self._unstable[index] = False
 
@@ -452,7 +482,7 @@ class ArmTaskEnv(EnvBase):
         """Everything the future of the worlds `indices` depends on, as arrays with one
         row per world: the MuJoCo integration state (positions, velocities, controls,
         solver warm start, mocap poses), divergence warnings, the episode's substep
-        count, the reward summed since the last output, the finished and unstable flags,
+        count, the rewards since the last output, the finished and unstable flags,
         and the task's `world_records`."""
         index = np.asarray(list(indices), dtype=np.int64)
         state = {
@@ -460,6 +490,8 @@ class ArmTaskEnv(EnvBase):
             "warning": self.batch.warning[index].copy(),
             "substep_count": self._substep_count[index].copy(),
             "reward_sum": self._reward_sum[index].copy(),
+            "reward_last": self._reward_last[index].copy(),
+            "output_substeps": self._output_substeps[index].copy(),
             "finished": self._finished[index].copy(),
             "unstable": self._unstable[index].copy(),
         }
@@ -474,6 +506,8 @@ class ArmTaskEnv(EnvBase):
         self.batch.warning[index] = state["warning"]
         self._substep_count[index] = state["substep_count"]
         self._reward_sum[index] = state["reward_sum"]
+        self._reward_last[index] = state["reward_last"]
+        self._output_substeps[index] = state["output_substeps"]
         self._finished[index] = state["finished"]
         self._unstable[index] = state["unstable"]
         for name in self.world_records:
