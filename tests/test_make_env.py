@@ -146,7 +146,7 @@ def test_reward_aggregation_takes_torchrl_multiaction_names(aggregation):
     """reward_aggregation (TorchRL MultiAction's names) combines a policy step's substep
     rewards r dt: "sum" (the default), "mean" over the substeps the world ran, "last"
     the last one's. A world that diverges in substep 5 ran 5 substeps, the 5th worth 0."""
-    env = make_env("hammer", "joint_pd", num_envs=2, seed=0, reward_aggregation=aggregation)
+    env = make_env("pushing", "joint_pd", num_envs=2, seed=0, reward_aggregation=aggregation)
     base = env.base_env
     substep, recorded = base.substep, []
 
@@ -160,6 +160,7 @@ def test_reward_aggregation_takes_torchrl_multiaction_names(aggregation):
     td = env.step(env.reset().set("action", torch.tensor([[0.3] * 7, [-0.2] * 7])))
     assert td["next", "unstable"][:, 0].tolist() == [False, True]
     steps = np.array(recorded)
+    assert np.ptp(steps[:, 0]) > 0 and (steps[:4, 1] != 0).all()  # the rewards differ
     expected = {
         "sum": [steps[:, 0].sum(), steps[:4, 1].sum()],
         "mean": [steps[:, 0].mean(), steps[:4, 1].sum() / 5],

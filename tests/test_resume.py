@@ -101,3 +101,18 @@ def test_a_subset_of_the_seeds_resumes_where_the_process_left_them(tmp_path):
     whole = read_episodes(tmp_path / "whole" / "seed1")
     assert read_episodes(tmp_path / "alone" / "seed1") == whole
     assert any(int(e["end_step"]) > n for e in whole)
+
+
+def test_a_checkpoint_without_the_worlds_resumes_with_fresh_worlds(tmp_path):
+    """A checkpoint written before the env's worlds were saved (no "worlds", "carried")
+    still resumes: the run goes on to its budget from fresh start states."""
+    n = CHECKPOINT["ppo"]
+    train("ppo", tmp_path, "0", n)
+    path = tmp_path / "seed0" / "checkpoints" / f"ckpt_{n:012d}.pt"
+    payload = torch.load(path, weights_only=False)
+    env = {key: payload["env"][key] for key in ("rng", "transform")}
+    torch.save({**payload, "env": env}, path)
+    train("ppo", tmp_path, "0", 2 * n, "resume=true")
+    ends = [int(e["end_step"]) for e in read_episodes(tmp_path / "seed0")]
+    # fresh worlds: the first episodes after N take a whole 30 steps of 4 envs
+    assert n + 30 * 4 in ends and not [e for e in ends if n < e < n + 30 * 4]

@@ -162,7 +162,8 @@ class EnvState:
         }
         if self.collector is not None:
             blocks = self._blocks(len(rngs))
-            # the collector's trajectory ids are its own bookkeeping, not the episodes'
+            # the carrier (TorchRL has no public accessor) holds the next step's input;
+            # its trajectory ids are the collector's own bookkeeping, not the episodes'
             carried = self.collector._carrier.exclude("collector")
             state["worlds"] = PerAgent([base.world_state(block) for block in blocks])
             state["carried"] = PerAgent(
@@ -174,11 +175,21 @@ class EnvState:
         base = self.env.base_env
         base.set_rng_state(list(state["rng"]))
         self.env.transform.load_state_dict(state["transform"][0])
-        if self.collector is not None:
+        if self.collector is not None and "worlds" in state:  # older checkpoints: afresh
             blocks = self._blocks(len(state["rng"]))
             for block, worlds in zip(blocks, state["worlds"], strict=True):
                 base.set_world_state(block, worlds)
             self.collector._carrier.update(torch.cat(list(state["carried"])))
+
+
+def _template(component: Any, saved: Any) -> Any:
+    """The state to stack agents' slices of `component` (`saved`: the first's) into."""
+    if isinstance(component, torch.optim.Optimizer):
+        return optimizer_template(component, saved)
+    template = component.state_dict()
+    if isinstance(component, EnvState):  # a checkpoint from before worlds were saved
+        return {key: value for key, value in template.items() if key in saved}
+    return template
 
 
 class AgentRuns:
@@ -319,10 +330,7 @@ class AgentRuns:
                 f"no frame count with a readable checkpoint for every seed in {self.dir}"
             )
         for name, component in components.items():
-            if isinstance(component, torch.optim.Optimizer):
-                template = optimizer_template(component, payloads[0][name])
-            else:
-                template = component.state_dict()
+            template = _template(component, payloads[0][name])
             component.load_state_dict(stack_agents([p[name] for p in payloads], template))
         self.frames = self._last_checkpoint = payloads[0]["frames"]
         self.wall_time_s = payloads[0]["wall_time_s"]
