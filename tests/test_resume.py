@@ -59,10 +59,7 @@ def assert_identical(a, b, where: str = "") -> None:
 
 @pytest.mark.parametrize(
     ("name", "seeds", "task"),
-    [
-        ("ppo", "0", "hammer"),
-        ("ppo", "0,1", "hammer"),
-        ("sac", "0", "hammer"),
+    [  # two agents each (one agent is the same code, a stack of one)
         ("sac", "0,1", "hammer"),
         ("ppo", "0,1", "peg_insertion"),  # random hole poses: the generators and records
     ],
