@@ -306,8 +306,8 @@ def test_model_quantities_match_mj_forward():
     """H, C + G, G, J and the site pose of 3 envs from the controller's batched call equal
     MuJoCo's per-env mj_forward, mj_fullM and mj_jacSite (to rounding)."""
     ctrl = ImpedanceController()
-    ctrl.bind("peg", gravity=True, num_envs=3)
     ctrl.needs = frozenset({"mass_matrix", "bias", "gravity", "jacobian"})
+    ctrl.bind("peg", gravity=True, num_envs=3)
     rng = np.random.default_rng(3)
     q, qdot = Q_NOMINAL + rng.uniform(-0.5, 0.5, (3, 7)), rng.uniform(-1, 1, (3, 7))
     state = ctrl.robot_state(q, qdot)

@@ -12,7 +12,12 @@ The controller owns an MjModel of the arm and tool only (no scene, no contacts, 
 task's gravity flag), from which it computes H(q), C(q, qdot) + G(q), G(q), the tool-site
 Jacobian J and pose for every env in one batched MuJoCo call (`mujoco.batch`): it is a
 pure function of state and setpoint, and `mass_scale` makes the controller's model
-differ from the simulated robot.
+differ from the simulated robot. Where the controller's model is the simulated robot
+(`simulation_matches`: mass_scale 1, the same arm and tool, nothing attached to them),
+it reads these quantities from the simulation's worlds instead, which their step has
+already computed at the new state: the same numbers (the arm's block of the scene's
+mass matrix and bias equals the arm model's bit for bit; tests/test_model_source.py)
+without a second forward pass.
 
 The substeps run on the base env's raw arrays (`ArmTaskEnv.substep`): the inverse
 transform runs the first `substeps - 1` and hands the base env the torque of the last,
@@ -69,6 +74,46 @@ class RobotState:
 
 
 @numba.njit(cache=True)
+def gravity_torque(
+    cinert: np.ndarray,
+    cdof: np.ndarray,
+    parent: np.ndarray,
+    dof_body: np.ndarray,
+    gravity: np.ndarray,
+    G: np.ndarray,
+) -> None:
+    """G (N, k), N m, of the first k dofs: MuJoCo's RNE (mj_rne) at qdot = 0, in its order.
+
+    At rest every body's spatial acceleration is -g, so f_b = I_b (0, -g) (com-based
+    inertia I_b = cinert of bodies 1..B-1), f summed from each body into its parent,
+    G_j = cdof_j . f_body(j); sums ordered as mj_rne's and mju_dot's, so G equals the
+    bias of a forward pass at qdot = 0 bit for bit.
+    """
+    num_bodies = cinert.shape[1]
+    f = np.zeros((num_bodies, 6))
+    v3, v4, v5 = -gravity[0], -gravity[1], -gravity[2]
+    for n in range(cinert.shape[0]):
+        for b in range(1, num_bodies):
+            i = cinert[n, b]
+            f[b, 0] = i[0] * 0.0 + i[3] * 0.0 + i[4] * 0.0 - i[8] * v4 + i[7] * v5
+            f[b, 1] = i[3] * 0.0 + i[1] * 0.0 + i[5] * 0.0 + i[8] * v3 - i[6] * v5
+            f[b, 2] = i[4] * 0.0 + i[5] * 0.0 + i[2] * 0.0 - i[7] * v3 + i[6] * v4
+            f[b, 3] = i[8] * 0.0 - i[7] * 0.0 + i[9] * v3
+            f[b, 4] = i[6] * 0.0 - i[8] * 0.0 + i[9] * v4
+            f[b, 5] = i[7] * 0.0 - i[6] * 0.0 + i[9] * v5
+        for b in range(num_bodies - 1, 0, -1):
+            if parent[b]:
+                for r in range(6):
+                    f[parent[b], r] += f[b, r]
+        for j in range(G.shape[1]):
+            c, fb = cdof[n, j], f[dof_body[j]]
+            G[n, j] = ((c[0] * fb[0] + c[2] * fb[2]) + (c[1] * fb[1] + c[3] * fb[3])) + (
+                c[4] * fb[4]
+            )
+            G[n, j] += c[5] * fb[5]
+
+
+@numba.njit(cache=True)
 def hinge_jacobian(axis: np.ndarray, anchor: np.ndarray, x: np.ndarray, J: np.ndarray) -> None:
     """J (N, 6, k) of point x (N, 3) on a chain of k hinges with world axes a and anchors
     p (N, k, 3): linear column a x (x - p), angular column a (as mj_jacSite)."""
@@ -80,6 +125,96 @@ def hinge_jacobian(axis: np.ndarray, anchor: np.ndarray, x: np.ndarray, J: np.nd
             J[n, 1, k] = a[2] * lx - a[0] * lz
             J[n, 2, k] = a[0] * ly - a[1] * lx
             J[n, 3, k], J[n, 4, k], J[n, 5, k] = a[0], a[1], a[2]
+
+
+class ModelQuantities:
+    """Reads H, C + G, G, J and the tool-site pose of N worlds from a `mujoco.batch.Batch`
+    whose first 7 dofs, joints and bodies after the world are the arm and tool (the
+    controller's own model, or the simulation's worlds where they are the same robot).
+
+    Binds only the fields `needs` asks for (a bound field is copied out after every
+    call of the batch).
+    """
+
+    def __init__(
+        self,
+        batch: mujoco.batch.Batch,
+        model: mujoco.MjModel,
+        *,
+        site_id: int,
+        num_bodies: int,
+        needs: frozenset[str],
+    ) -> None:
+        self.needs = needs
+        self.site_id = site_id
+        self.gravity_on = bool(np.any(model.opt.gravity))
+        self.gravity = model.opt.gravity.copy()
+        fields = {"mass_matrix": ("M",), "bias": ("qfrc_bias",)}
+        fields["jacobian"] = ("site_xpos", "site_xmat", "xaxis", "xanchor")
+        fields["gravity"] = ("cinert", "cdof") if self.gravity_on else ()
+        self.arrays = {name: batch.bind(name) for need in needs for name in fields[need]}
+        # dense H[i, j] = M[index[i, j]]: M holds the lower triangle by rows (CSR)
+        self.dense_index = np.empty((NUM_JOINTS, NUM_JOINTS), dtype=np.int64)
+        for i in range(NUM_JOINTS):
+            for k in range(model.M_rowadr[i], model.M_rowadr[i] + model.M_rownnz[i]):
+                j = model.M_colind[k]
+                self.dense_index[i, j] = self.dense_index[j, i] = k
+        self.parent = model.body_parentid[:num_bodies].copy()
+        self.dof_body = model.dof_bodyid[:NUM_JOINTS].copy()
+        self.num_bodies = num_bodies
+
+    def state(self, q: np.ndarray, qdot: np.ndarray) -> RobotState:
+        """The quantities of the first n = len(q) worlds, whose state is (q, qdot)."""
+        n = q.shape[0]
+        state = RobotState(q=q.copy(), qdot=qdot.copy())
+        a = self.arrays
+        if "mass_matrix" in self.needs:
+            state.H = a["M"][:n][:, self.dense_index]
+        if "bias" in self.needs:
+            state.bias = a["qfrc_bias"][:n, :NUM_JOINTS].copy()
+        if "gravity" in self.needs:
+            state.gravity = np.zeros((n, NUM_JOINTS))
+            if self.gravity_on:
+                gravity_torque(
+                    a["cinert"][:n, : self.num_bodies], a["cdof"][:n, :NUM_JOINTS],
+                    self.parent, self.dof_body, self.gravity, state.gravity,
+                )  # fmt: skip
+        if "jacobian" in self.needs:
+            state.x = a["site_xpos"][:n, self.site_id].copy()
+            state.R = a["site_xmat"][:n, self.site_id].reshape(n, 3, 3).copy()
+            state.J = np.empty((n, 6, NUM_JOINTS))
+            hinge_jacobian(
+                a["xaxis"][:n, :NUM_JOINTS], a["xanchor"][:n, :NUM_JOINTS], state.x, state.J
+            )
+        return state
+
+
+def simulation_matches(simulated: mujoco.MjModel, own: mujoco.MjModel) -> bool:
+    """Whether the simulation's arm and tool are the controller's model: the same bodies,
+    joints, inertias and physics options first, and no other body attached to them.
+
+    Then the arm's block of the simulation's mass matrix and its bias are the controller
+    model's: a body hanging off the world (a nail, a block, a hole) is a separate tree,
+    and contacts and constraints enter neither.
+    """
+    bodies, joints = own.nbody, own.njnt
+    if simulated.nbody < bodies or simulated.njnt < joints:
+        return False
+    body_fields = ("body_parentid", "body_pos", "body_quat", "body_ipos", "body_iquat")
+    body_fields += ("body_mass", "body_inertia", "body_gravcomp", "body_jntadr")
+    joint_fields = ("jnt_type", "jnt_bodyid", "jnt_pos", "jnt_axis")
+    dof_fields = ("dof_damping", "dof_armature", "dof_bodyid")
+    same = all(np.array_equal(getattr(simulated, f)[:bodies], getattr(own, f)) for f in body_fields)
+    same &= all(
+        np.array_equal(getattr(simulated, f)[:joints], getattr(own, f)) for f in joint_fields
+    )
+    same &= all(
+        np.array_equal(getattr(simulated, f)[: own.nv], getattr(own, f)) for f in dof_fields
+    )
+    same &= np.array_equal(simulated.opt.gravity, own.opt.gravity)
+    same &= simulated.opt.timestep == own.opt.timestep
+    attached = np.isin(simulated.body_parentid[bodies:], np.arange(1, bodies))
+    return bool(same and not attached.any())
 
 
 class ControllerTransform(Transform):
@@ -98,7 +233,14 @@ class ControllerTransform(Transform):
             (H + dt D) qdd + C + G + D qdot, exact for MuJoCo's Euler step with its
             implicit joint damping D; or "continuous" H qdd + C + G + D qdot, the
             released code's `mj_inverse` (it gives joint 7 about 27% of qdd).
+
+    Attribute `reuse_simulation` (default True): read the model quantities from the
+    simulation's worlds where the controller's model is the simulated robot; False
+    computes them from the controller's own model there too (the reference the
+    shortcut is tested against).
     """
+
+    reuse_simulation = True
 
     def __init__(
         self,
@@ -170,25 +312,19 @@ class ControllerTransform(Transform):
             tool, gravity=gravity, timestep_s=timestep_s, mass_scale=self.mass_scale
         )
         self.batch = mujoco.batch.Batch(self.model, num_envs, nthread=threads)
-        # the state rows, and the outputs each call copies out (bound before any call)
-        self._arrays = tuple(
-            self.batch.bind(name)
-            for name in ("qpos", "qvel", "qfrc_bias", "M", "site_xpos", "site_xmat")
-            + ("xaxis", "xanchor")
-        )
         self.num_envs = num_envs
         self.gravity_on = bool(gravity)
         self.site_id = self.model.site(TOOL_SITES[tool]).id
         hinges = self.model.jnt_type == int(mujoco.mjtJoint.mjJNT_HINGE)
         if self.model.nv != NUM_JOINTS or not hinges.all():
             raise ValueError("the controller's model must be the arm's 7 hinge joints")
-        # dense H[i, j] = M[index[i, j]]: M holds the lower triangle by rows (CSR)
-        m = self.model
-        self._dense_index = np.empty((NUM_JOINTS, NUM_JOINTS), dtype=np.int64)
-        for i in range(NUM_JOINTS):
-            for k in range(m.M_rowadr[i], m.M_rowadr[i] + m.M_rownnz[i]):
-                j = m.M_colind[k]
-                self._dense_index[i, j] = self._dense_index[j, i] = k
+        # the state rows, and the outputs each call copies out (bound before any call)
+        self._qpos, self._qvel = self.batch.bind("qpos"), self.batch.bind("qvel")
+        self._own = ModelQuantities(
+            self.batch, self.model, site_id=self.site_id, num_bodies=self.model.nbody,
+            needs=self.needs,
+        )  # fmt: skip
+        self._simulation: ModelQuantities | None = None
         self.subtree_mass = subtree_mass(self.model)
         self.damping = self.model.dof_damping.copy()
         self.timestep_s = timestep_s
@@ -199,43 +335,35 @@ class ControllerTransform(Transform):
         self.on_bind()
 
     def robot_state(self, q: np.ndarray, qdot: np.ndarray) -> RobotState:
-        """Model quantities at (q, qdot) for every env, as `needs` asks.
+        """Model quantities at (q, qdot) for every env from the controller's own model,
+        as `needs` asks: one batched forward pass (positions, and velocities for C + G).
 
         J from the joint axes a_k and anchors p_k of the arm's hinge chain at the site
-        position x: linear column a_k x (x - p_k), angular column a_k (as mj_jacSite).
+        position x: linear column a_k x (x - p_k), angular column a_k (as mj_jacSite);
+        G from the rest configuration's RNE (`gravity_torque`).
         """
         n = q.shape[0]
         if n > self.num_envs:
             raise ValueError(f"robot_state got {n} states for {self.num_envs} envs")
-        state = RobotState(q=q.copy(), qdot=qdot.copy())
-        batch = self.batch
         ids = None if n == self.num_envs else np.arange(n)
-        need_bias = "bias" in self.needs
-        need_gravity = "gravity" in self.needs
-        if need_gravity and not self.gravity_on:
-            state.gravity = np.zeros((n, NUM_JOINTS))
-            need_gravity = False
-        qpos, qvel, bias, mass, site_xpos, site_xmat, xaxis, xanchor = self._arrays
-        qpos[:n] = q
-        if need_bias or need_gravity:
-            if need_gravity:  # G = C + G at qdot = 0
-                qvel[:n] = 0.0
-                batch.forward(ids=ids, stage=_STAGE_VEL)
-                state.gravity = bias[:n].copy()
-            if need_bias:
-                qvel[:n] = qdot
-                batch.forward(ids=ids, stage=_STAGE_VEL)
-                state.bias = bias[:n].copy()
-        elif self.needs & {"mass_matrix", "jacobian"}:
-            batch.forward(ids=ids, stage=_STAGE_POS)
-        if "mass_matrix" in self.needs:
-            state.H = mass[:n][:, self._dense_index]
-        if "jacobian" in self.needs:
-            state.x = site_xpos[:n, self.site_id].copy()
-            state.R = site_xmat[:n, self.site_id].reshape(n, 3, 3).copy()
-            state.J = np.empty((n, 6, NUM_JOINTS))
-            hinge_jacobian(xaxis[:n], xanchor[:n], state.x, state.J)
-        return state
+        self._qpos[:n] = q
+        if "bias" in self.needs:
+            self._qvel[:n] = qdot
+            self.batch.forward(ids=ids, stage=_STAGE_VEL)
+        elif self.needs & {"mass_matrix", "jacobian"} or (
+            "gravity" in self.needs and self.gravity_on
+        ):
+            self.batch.forward(ids=ids, stage=_STAGE_POS)
+        return self._own.state(q, qdot)
+
+    def current_state(self, base: ArmTaskEnv) -> RobotState:
+        """Model quantities at the base env's current state: read from its worlds where
+        the controller's model is the simulated robot (`reuse_simulation`), else
+        `robot_state`."""
+        q, qdot = base.qpos[:, :NUM_JOINTS], base.qvel[:, :NUM_JOINTS]
+        if self._simulation is not None and self.reuse_simulation:
+            return self._simulation.state(q, qdot)
+        return self.robot_state(q, qdot)
 
     def discrete_mass_matrix(self, state: RobotState) -> np.ndarray:
         """H + dt D (kg m^2): the inertia an Euler step sees, its joint damping D implicit."""
@@ -263,7 +391,7 @@ class ControllerTransform(Transform):
         return self._setpoint_and_state(action, q, qdot)[0]
 
     def _setpoint_and_state(
-        self, action: np.ndarray, q: np.ndarray, qdot: np.ndarray
+        self, action: np.ndarray, q: np.ndarray, qdot: np.ndarray, state: RobotState | None = None
     ) -> tuple[tuple[np.ndarray, ...], RobotState]:
         action = np.asarray(action, dtype=np.float64)
         expected = (q.shape[0], self.action_dim)
@@ -274,7 +402,7 @@ class ControllerTransform(Transform):
             )
         check_finite(action, f"{type(self).__name__} action")
         action = np.clip(action, -self.bound, self.bound)
-        state = self.robot_state(q, qdot)
+        state = self.robot_state(q, qdot) if state is None else state
         return self.setpoint(action, state), state
 
     # --- TorchRL plumbing -------------------------------------------------------------
@@ -294,6 +422,14 @@ class ControllerTransform(Transform):
             threads=1,
         )
         self.torque_limit_nm = base.torque_limit_nm.copy()
+        self._simulation = (
+            ModelQuantities(
+                base.batch, base.model, site_id=base.model.site(TOOL_SITES[base.tool]).id,
+                num_bodies=self.model.nbody, needs=self.needs,
+            )
+            if simulation_matches(base.model, self.model)
+            else None
+        )  # fmt: skip
         self._bound_env = base
 
     def _base_env(self) -> ArmTaskEnv:
@@ -309,10 +445,11 @@ class ControllerTransform(Transform):
         the state now, the first `substeps - 1` substeps run; returns the torque of the
         last substep, which the caller applies."""
         q, qdot = base.qpos[:, :NUM_JOINTS], base.qvel[:, :NUM_JOINTS]
-        setpoint, state = self._setpoint_and_state(action, q, qdot)  # the state at t_k
+        state = self.current_state(base)  # at t_k
+        setpoint, state = self._setpoint_and_state(action, q, qdot, state)
         for _ in range(self.substeps - 1):  # the base env clips to the torque limits
             base.substep(self.control(setpoint, state))
-            state = self.robot_state(q, qdot)
+            state = self.current_state(base)
         return self._clipped(self.control(setpoint, state))
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
