@@ -24,6 +24,7 @@ from collections.abc import Sequence
 
 import mujoco
 import mujoco.batch
+import numba
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -42,6 +43,7 @@ _DIVERGENCE_SLICE = slice(
     int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQACC) + 1
 )
 _WARNING_COUNT = 1
+_BAD_QPOS, _BAD_QACC = _DIVERGENCE_SLICE.start, _DIVERGENCE_SLICE.stop - 1
 OBS_JOINT_SCALE = 10.0
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 _STATE_INTEGRATION = int(mujoco.mjtState.mjSTATE_INTEGRATION)
@@ -151,6 +153,7 @@ class ArmTaskEnv(EnvBase):
         self._reward_sum = np.zeros(num_envs)
         self._finished = np.zeros(num_envs, dtype=bool)
         self._unstable = np.zeros(num_envs, dtype=bool)
+        self._none_unstable = np.zeros(num_envs, dtype=bool)  # read-only
         self._setup()
         self._make_specs()
         self.set_seed(seed)
@@ -205,41 +208,24 @@ class ArmTaskEnv(EnvBase):
         active = np.flatnonzero(~self._finished) if self._finished.any() else None
         if active is None or active.size:
             self.batch.step(ids=active, nstep=self.physics_steps_per_substep, stage=_STAGE_VEL)
-        unstable = self._diverged() if self._may_have_diverged() else None
-        # in place through locals: assigning an attribute of an nn.Module (EnvBase) costs
-        # more than the rest of this bookkeeping
-        count, reward_sum, finished = self._substep_count, self._reward_sum, self._finished
-        if unstable is not None:
-            unstable &= ~finished
+        batch = self.batch
+        may_have_diverged = any_diverged(
+            self._qvel, batch.warning, batch.state, self.unstable_speed_rad_s
+        )
+        unstable = self._diverged() if may_have_diverged else self._none_unstable
+        if may_have_diverged:
+            unstable &= ~self._finished
             restore = np.flatnonzero(unstable)
-            self.batch.warning[restore] = 0
+            batch.warning[restore] = 0
             self._qpos[restore] = previous_qpos[restore]
             self._qvel[restore] = 0.0
-            self.batch.forward(ids=restore, stage=_STAGE_VEL)
-            flags = self._unstable
+            batch.forward(ids=restore, stage=_STAGE_VEL)
+            flags = self._unstable  # in place: setting an nn.Module attribute costs more
             flags |= unstable
-        reward = self._substep_reward() * SUBSTEP_DT_S
-        if unstable is not None:
-            reward[unstable] = 0.0
-        if active is None:
-            count += 1
-            reward_sum += reward
-        else:
-            count[active] += 1
-            reward_sum[active] += reward[active]
-        finished |= count >= self.episode_substeps
-        if unstable is not None:
-            finished |= unstable
-
-    def _may_have_diverged(self) -> bool:
-        """Cheap test over all worlds: a divergence warning, a non-finite number or an
-        arm joint faster than the limit somewhere."""
-        speed = np.abs(self._qvel[:, :NUM_JOINTS]).max()
-        return (
-            not speed <= self.unstable_speed_rad_s
-            or self.batch.warning[:, _DIVERGENCE_SLICE, _WARNING_COUNT].any()
-            or not np.isfinite(self.batch.state).all()
-        )
+        accumulate_reward(
+            self._substep_reward(), unstable, self.episode_substeps,
+            self._substep_count, self._reward_sum, self._finished,
+        )  # fmt: skip
 
     def _diverged(self) -> np.ndarray:
         """Worlds with a divergence warning, a non-finite state or a joint too fast."""
@@ -453,6 +439,45 @@ class ArmTaskEnv(EnvBase):
     def set_rng_state(self, state: list[dict]) -> None:
         for rng, saved in zip(self._rngs, state, strict=True):
             rng.bit_generator.state = saved
+
+
+@numba.njit(cache=True)
+def any_diverged(
+    qvel: np.ndarray, warning: np.ndarray, state: np.ndarray, speed_limit_rad_s: float
+) -> bool:
+    """Cheap test over all worlds: an arm joint faster than the limit (rad/s), a bad
+    qpos/qvel/qacc warning counted or a non-finite state number."""
+    for n in range(qvel.shape[0]):
+        for j in range(NUM_JOINTS):
+            if not abs(qvel[n, j]) <= speed_limit_rad_s:
+                return True
+        for w in range(_BAD_QPOS, _BAD_QACC + 1):
+            if warning[n, w, _WARNING_COUNT]:
+                return True
+        for k in range(state.shape[1]):
+            if not np.isfinite(state[n, k]):
+                return True
+    return False
+
+
+@numba.njit(cache=True)
+def accumulate_reward(
+    reward: np.ndarray,
+    unstable: np.ndarray,
+    episode_substeps: int,
+    count: np.ndarray,
+    reward_sum: np.ndarray,
+    finished: np.ndarray,
+) -> None:
+    """For each world not finished before this substep: reward_sum += r 0.01 s (r in
+    per second; 0 where the substep made it unstable), count += 1, and it finishes when
+    count reaches episode_substeps or it became unstable."""
+    for n in range(reward.shape[0]):
+        if finished[n]:
+            continue
+        count[n] += 1
+        reward_sum[n] += 0.0 if unstable[n] else reward[n] * SUBSTEP_DT_S
+        finished[n] = count[n] >= episode_substeps or unstable[n]
 
 
 def set_sliding_friction(model: mujoco.MjModel, friction: dict[str, float | None]) -> None:

@@ -114,6 +114,62 @@ def gravity_torque(
 
 
 @numba.njit(cache=True)
+def gather_quantities(
+    M: np.ndarray,
+    dense_index: np.ndarray,
+    qfrc_bias: np.ndarray,
+    xaxis: np.ndarray,
+    xanchor: np.ndarray,
+    site_xpos: np.ndarray,
+    site_xmat: np.ndarray,
+    site: int,
+    H: np.ndarray,
+    bias: np.ndarray,
+    J: np.ndarray,
+    x: np.ndarray,
+    R: np.ndarray,
+) -> None:
+    """Copy out of a batch's fields, for the n = H.shape[0] (or J's) first worlds: the
+    dense arm block H[i, j] = M[index[i, j]] (kg m^2), the arm's C + G (N m), the site
+    pose (x, R) and its Jacobian J (`hinge_jacobian`); an output of size 0 is skipped."""
+    for n in range(H.shape[0]):
+        for i in range(H.shape[1]):
+            for j in range(H.shape[2]):
+                H[n, i, j] = M[n, dense_index[i, j]]
+    for n in range(bias.shape[0]):
+        for i in range(bias.shape[1]):
+            bias[n, i] = qfrc_bias[n, i]
+    for n in range(x.shape[0]):
+        for r in range(3):
+            x[n, r] = site_xpos[n, site, r]
+            for c in range(3):
+                R[n, r, c] = site_xmat[n, site, 3 * r + c]
+    if J.shape[0]:
+        hinge_jacobian(xaxis, xanchor, x, J)
+
+
+@numba.njit(cache=True)
+def inverse_dynamics_torque(
+    H: np.ndarray,
+    dt_damping: np.ndarray,
+    qdd: np.ndarray,
+    bias: np.ndarray,
+    damping: np.ndarray,
+    qdot: np.ndarray,
+    u: np.ndarray,
+) -> None:
+    """u = (H + dt D) qdd + (C + G) + D qdot (N m) per env, D the diagonal joint damping
+    (N m s/rad) and dt_damping the diagonal of dt D (zeros: the continuous-time form)."""
+    for n in range(H.shape[0]):
+        for i in range(H.shape[1]):
+            total = 0.0
+            for j in range(H.shape[2]):
+                h = H[n, i, j] + dt_damping[i] if i == j else H[n, i, j] + 0.0
+                total += h * qdd[n, j]
+            u[n, i] = total + bias[n, i] + damping[i] * qdot[n, i]
+
+
+@numba.njit(cache=True)
 def hinge_jacobian(axis: np.ndarray, anchor: np.ndarray, x: np.ndarray, J: np.ndarray) -> None:
     """J (N, 6, k) of point x (N, 3) on a chain of k hinges with world axes a and anchors
     p (N, k, 3): linear column a x (x - p), angular column a (as mj_jacSite)."""
@@ -125,6 +181,11 @@ def hinge_jacobian(axis: np.ndarray, anchor: np.ndarray, x: np.ndarray, J: np.nd
             J[n, 1, k] = a[2] * lx - a[0] * lz
             J[n, 2, k] = a[0] * ly - a[1] * lx
             J[n, 3, k], J[n, 4, k], J[n, 5, k] = a[0], a[1], a[2]
+
+
+# stand-ins for the fields a controller does not need (of no world)
+_NO_ROWS, _NO_X = np.empty((0, 0)), np.empty((0, 3))
+_NO_SITES, _NO_H, _NO_J = np.empty((0, 0, 9)), np.empty((0, 3, 3)), np.empty((0, 6, 7))
 
 
 class ModelQuantities:
@@ -167,25 +228,32 @@ class ModelQuantities:
         """The quantities of the first n = len(q) worlds, whose state is (q, qdot)."""
         n = q.shape[0]
         state = RobotState(q=q.copy(), qdot=qdot.copy())
-        a = self.arrays
-        if "mass_matrix" in self.needs:
-            state.H = a["M"][:n][:, self.dense_index]
-        if "bias" in self.needs:
-            state.bias = a["qfrc_bias"][:n, :NUM_JOINTS].copy()
-        if "gravity" in self.needs:
+        a, needs = self.arrays, self.needs
+        if needs & {"mass_matrix", "bias", "jacobian"}:
+            H = np.empty((n, NUM_JOINTS, NUM_JOINTS)) if "mass_matrix" in needs else None
+            bias = np.empty((n, NUM_JOINTS)) if "bias" in needs else None
+            if "jacobian" in needs:
+                state.x, state.R, state.J = (
+                    np.empty((n, 3)),
+                    np.empty((n, 3, 3)),
+                    np.empty((n, 6, NUM_JOINTS)),
+                )
+            gather_quantities(
+                a.get("M", _NO_ROWS), self.dense_index, a.get("qfrc_bias", _NO_ROWS),
+                a.get("xaxis", _NO_SITES), a.get("xanchor", _NO_SITES),
+                a.get("site_xpos", _NO_SITES), a.get("site_xmat", _NO_SITES), self.site_id,
+                _NO_H if H is None else H, _NO_ROWS if bias is None else bias,
+                _NO_J if state.J is None else state.J, _NO_X if state.x is None else state.x,
+                _NO_H if state.R is None else state.R,
+            )  # fmt: skip
+            state.H, state.bias = H, bias
+        if "gravity" in needs:
             state.gravity = np.zeros((n, NUM_JOINTS))
             if self.gravity_on:
                 gravity_torque(
                     a["cinert"][:n, : self.num_bodies], a["cdof"][:n, :NUM_JOINTS],
                     self.parent, self.dof_body, self.gravity, state.gravity,
                 )  # fmt: skip
-        if "jacobian" in self.needs:
-            state.x = a["site_xpos"][:n, self.site_id].copy()
-            state.R = a["site_xmat"][:n, self.site_id].reshape(n, 3, 3).copy()
-            state.J = np.empty((n, 6, NUM_JOINTS))
-            hinge_jacobian(
-                a["xaxis"][:n, :NUM_JOINTS], a["xanchor"][:n, :NUM_JOINTS], state.x, state.J
-            )
         return state
 
 
@@ -330,7 +398,7 @@ class ControllerTransform(Transform):
         self.timestep_s = timestep_s
         # the implicit damping's share of the step, added to H by the discrete inverse
         discrete = self.inverse_dynamics_form == "discrete"
-        self._dt_damping = timestep_s * np.diag(self.damping) if discrete else 0.0
+        self._dt_damping = timestep_s * self.damping if discrete else np.zeros(NUM_JOINTS)
         self.torque_limit_nm = TORQUE_LIMIT_NM.copy()
         self.on_bind()
 
@@ -367,14 +435,17 @@ class ControllerTransform(Transform):
 
     def discrete_mass_matrix(self, state: RobotState) -> np.ndarray:
         """H + dt D (kg m^2): the inertia an Euler step sees, its joint damping D implicit."""
-        return state.H + self._dt_damping
+        return state.H + np.diag(self._dt_damping)
 
     def inverse_dynamics(self, state: RobotState, qdd: np.ndarray) -> np.ndarray:
         """ID(qdd) = (H + dt D) qdd + C + G + D qdot: the torque that produces joint
         acceleration qdd over the next Euler step, whose joint damping D is implicit
         (`inverse_dynamics_form="continuous"`: H qdd + C + G + D qdot, without dt D)."""
-        H_discrete = self.discrete_mass_matrix(state)
-        return (H_discrete @ qdd[..., None])[..., 0] + state.bias + self.damping * state.qdot
+        u = np.empty_like(qdd)
+        inverse_dynamics_torque(
+            state.H, self._dt_damping, qdd, state.bias, self.damping, state.qdot, u
+        )
+        return u
 
     def torque(
         self, setpoint: tuple[np.ndarray, ...], q: np.ndarray, qdot: np.ndarray

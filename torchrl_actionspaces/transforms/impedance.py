@@ -81,11 +81,18 @@ class ImpedanceController(PoseSetpointController):
         )
         self.null_damping_s = float(null_damping_s)
         self.pinv_damping = float(pinv_damping)
+        self._gains: dict[tuple[int, int, int], tuple[np.ndarray, ...]] = {}
+
+    def gains(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """K (s^-2) and B (s^-1) for n envs, (n, 6) each (read-only broadcasts, cached)."""
+        key = (n, id(self.stiffness), id(self.damping_gain))
+        if key not in self._gains:
+            gains = (self.stiffness, self.damping_gain)
+            self._gains[key] = tuple(np.broadcast_to(g, (n, 6)) for g in gains)
+        return self._gains[key]
 
     def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
-        n = state.q.shape[0]
-        K = np.broadcast_to(self.stiffness, (n, 6))
-        B = np.broadcast_to(self.damping_gain, (n, 6))
+        K, B = self.gains(state.q.shape[0])
         qdd = impedance_acceleration(state, setpoint, K, B, self.pinv_damping, self.null_damping_s)
         return self.inverse_dynamics(state, qdd)
 
