@@ -1,7 +1,7 @@
 """Environment throughput: policy steps per second against the physics-only limit.
 
     python benchmarks/env_throughput.py [--repeats 5] [--steps 60] [--envs 1,16,64]
-        [--threads 1,2]
+        [--threads 1,2] [--tasks ...] [--controllers ...] [--parts]
 
 For each task x controller x num_envs, times `env.step` of make_env (10 substeps of
 control per policy step, one TensorDict round trip, a reset every episode) with each
@@ -10,7 +10,8 @@ the same MjModel, the joint torques that run applied, from the same start states
 single-thread loop of `ctrl = u; mj_step` over the worlds, and `mujoco.rollout` with one
 thread per core. So both sides do the same physics steps on the same trajectory (a
 moving arm costs more to simulate than one at rest). Prints medians over repeats (policy
-steps/s summed over envs) and the ratios ours / raw loop.
+steps/s summed over envs) and the ratios ours / raw loop. With --parts, prints instead
+what each part of a policy step costs (us per policy step, medians over repeats).
 """
 
 from __future__ import annotations
@@ -115,6 +116,74 @@ def time_rollout(recording: Recording, threads: int) -> float:
     return substeps / SUBSTEPS * num_envs / elapsed
 
 
+PARTS = (
+    ("physics", "the batched MuJoCo step of the worlds (`batch.step`)"),
+    ("model quantities", "H, C + G, G, J, pose (`current_state`)"),
+    ("setpoint", "the setpoint at t_k (`setpoint`)"),
+    ("control law", "the controller's law and inverse dynamics (`control`)"),
+    ("bookkeeping", "clip, divergence check, reward (`substep` without the physics)"),
+    ("output", "observation, metric and the TensorDict (`_output`)"),
+    ("TorchRL and glue", "the rest of `env.step`: TorchRL's step, action conversion"),
+)
+
+
+def time_parts(task: str, controller: str, num_envs: int, steps: int) -> dict[str, float]:
+    """Microseconds per policy step spent in each of PARTS and in all of `env.step`
+    ("total"), timed by wrapping the calls (a wrapper costs well under a microsecond);
+    a first pass of `steps` warms up, the second is timed."""
+    env = make_env(task, controller, num_envs=num_envs, seed=0)
+    base, ctrl = env.base_env, env.transform
+    spent: dict[str, float] = {}
+
+    def timed(function, part: str):
+        def wrapper(*args, **kwargs):
+            start = time.perf_counter()
+            result = function(*args, **kwargs)
+            spent[part] += time.perf_counter() - start
+            return result
+
+        return wrapper
+
+    base.batch.step = timed(base.batch.step, "physics")
+    base.substep = timed(base.substep, "bookkeeping")
+    base._output = timed(base._output, "output")
+    ctrl.current_state = timed(ctrl.current_state, "model quantities")
+    ctrl.setpoint = timed(ctrl.setpoint, "setpoint")
+    ctrl.control = timed(ctrl.control, "control law")
+    bound = torch.as_tensor(ctrl.bound, dtype=torch.float32)
+    generator = torch.Generator().manual_seed(0)
+    episode = base.episode_substeps // SUBSTEPS
+    for _ in range(2):
+        spent.update(dict.fromkeys([name for name, _ in PARTS] + ["total"], 0.0))
+        for k in range(steps):
+            if k % episode == 0:
+                env.reset()
+            action = (
+                0.1 * bound * (2 * torch.rand(num_envs, bound.numel(), generator=generator) - 1)
+            )
+            start = time.perf_counter()
+            env.step(TensorDict({"action": action}, batch_size=[num_envs]))
+            spent["total"] += time.perf_counter() - start
+    spent["bookkeeping"] -= spent["physics"]  # substep() wraps the physics step
+    spent["TorchRL and glue"] = spent["total"] - sum(spent[name] for name, _ in PARTS[:-1])
+    return {name: 1e6 * value / steps for name, value in spent.items()}
+
+
+def print_parts(cells: list[tuple[str, str]], sizes: list[int], steps: int, repeats: int) -> None:
+    """Median us per policy step of each part, one column per cell and size."""
+    rows = [name for name, _ in PARTS] + ["total"]
+    columns, medians = [], []
+    for task, controller in cells:
+        for num_envs in sizes:
+            runs = [time_parts(task, controller, num_envs, steps) for _ in range(repeats)]
+            columns.append(f"{task} {controller} x{num_envs}")
+            medians.append({row: statistics.median(r[row] for r in runs) for row in rows})
+    print("| part | " + " | ".join(columns) + " |")
+    print("|---|" + "---|" * len(columns))
+    for name, what in PARTS + (("total", "`env.step`"),):
+        print(f"| {name}: {what} | " + " | ".join(f"{m[name]:,.0f}" for m in medians) + " |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
@@ -123,9 +192,18 @@ def main() -> None:
     parser.add_argument("--tasks", default=",".join(TASKS))
     parser.add_argument("--controllers", default=",".join(CONTROLLERS))
     parser.add_argument("--threads", default="1,2", help="physics_threads settings of ours")
+    parser.add_argument(
+        "--parts", action="store_true", help="instead: us per policy step of each part"
+    )
     args = parser.parse_args()
     thread_settings = [int(t) for t in args.threads.split(",")]
     torch.set_num_threads(1)
+    if args.parts:
+        cells = [(t, c) for t in args.tasks.split(",") for c in args.controllers.split(",")]
+        sizes = [int(n) for n in args.envs.split(",")]
+        print(f"medians of {args.repeats} runs of {args.steps} policy steps; us per policy step")
+        print_parts(cells, sizes, args.steps, args.repeats)
+        return
     threads = os.cpu_count() or 1
     print(
         f"medians of {args.repeats} runs; policy steps/s summed over envs; baselines replay "

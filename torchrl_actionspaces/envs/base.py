@@ -154,6 +154,7 @@ class ArmTaskEnv(EnvBase):
         self._finished = np.zeros(num_envs, dtype=bool)
         self._unstable = np.zeros(num_envs, dtype=bool)
         self._none_unstable = np.zeros(num_envs, dtype=bool)  # read-only
+        self._previous_qpos = np.empty_like(self._qpos)
         self._setup()
         self._make_specs()
         self.set_seed(seed)
@@ -202,10 +203,11 @@ class ArmTaskEnv(EnvBase):
         previous state at rest, marked unstable and finished. Positions and velocities
         (site poses, body velocities) are those of the new state.
         """
-        limit = self.torque_limit_nm
-        np.clip(torque_nm, -limit, limit, out=self._ctrl[:, :NUM_JOINTS])
-        previous_qpos = self._qpos.copy()
-        active = np.flatnonzero(~self._finished) if self._finished.any() else None
+        previous_qpos = self._previous_qpos
+        any_finished = clip_and_save(
+            torque_nm, self.torque_limit_nm, self._ctrl, self._qpos, previous_qpos, self._finished
+        )
+        active = np.flatnonzero(~self._finished) if any_finished else None
         if active is None or active.size:
             self.batch.step(ids=active, nstep=self.physics_steps_per_substep, stage=_STAGE_VEL)
         batch = self.batch
@@ -360,20 +362,22 @@ class ArmTaskEnv(EnvBase):
         flags = torch.from_numpy(
             np.stack([raw["finished"], raw["finished"], raw["unstable"], np.zeros(n, bool)], 1)
         ).to(self.device)
-        q_end = k + NUM_JOINTS
+        observation, q, qdot, metric, reward = floats.split([k, NUM_JOINTS, NUM_JOINTS, 1, 1], 1)
+        done, truncated, unstable, terminated = flags.split(1, 1)
         out = {
-            "observation": floats[:, :k],
-            "q": floats[:, k:q_end],
-            "qdot": floats[:, q_end : q_end + NUM_JOINTS],
-            "metric": floats[:, -2:-1],
-            "done": flags[:, 0:1],
-            "truncated": flags[:, 1:2],
-            "unstable": flags[:, 2:3],
-            "terminated": flags[:, 3:4],
+            "observation": observation,
+            "q": q,
+            "qdot": qdot,
+            "metric": metric,
+            "done": done,
+            "truncated": truncated,
+            "unstable": unstable,
+            "terminated": terminated,
         }
         if with_reward:
-            out["reward"] = floats[:, -1:]
-        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+            out["reward"] = reward
+        # every entry has the batch size and device already: skip TensorDict's checks
+        return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=self.device)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get("action")
@@ -439,6 +443,27 @@ class ArmTaskEnv(EnvBase):
     def set_rng_state(self, state: list[dict]) -> None:
         for rng, saved in zip(self._rngs, state, strict=True):
             rng.bit_generator.state = saved
+
+
+@numba.njit(cache=True)
+def clip_and_save(
+    torque_nm: np.ndarray,
+    limit_nm: np.ndarray,
+    ctrl: np.ndarray,
+    qpos: np.ndarray,
+    previous_qpos: np.ndarray,
+    finished: np.ndarray,
+) -> bool:
+    """Before a substep: ctrl[:, :7] = clip(torque, -limit, limit) (N m), previous_qpos
+    = qpos; returns whether any world is finished."""
+    any_finished = False
+    for n in range(torque_nm.shape[0]):
+        for j in range(NUM_JOINTS):
+            u = torque_nm[n, j]  # as np.clip, NaN stays NaN
+            ctrl[n, j] = -limit_nm[j] if u < -limit_nm[j] else limit_nm[j] if u > limit_nm[j] else u
+        previous_qpos[n] = qpos[n]
+        any_finished |= finished[n]
+    return any_finished
 
 
 @numba.njit(cache=True)

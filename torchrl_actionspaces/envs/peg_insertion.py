@@ -41,12 +41,18 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 
 import mujoco
+import numba
 import numpy as np
 
 from torchrl_actionspaces.envs.base import ArmTaskEnv
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.robot import JOINT_LIMIT_RAD, NUM_JOINTS, robot_model, scene_model
-from torchrl_actionspaces.rotations import mat_to_quat, relative_rotvec, rotvec_to_mat
+from torchrl_actionspaces.rotations import (
+    log_relative,
+    mat_to_quat,
+    relative_rotvec,
+    rotvec_to_mat,
+)
 
 PEG_RADIUS_M = 0.006725
 HOLE_DEPTH_M = 0.05
@@ -176,6 +182,30 @@ def site_pose_ik(
         j = jac[:, :NUM_JOINTS]
         q = np.clip(q + j.T @ np.linalg.solve(j @ j.T + regulariser, error), -limit, limit)
     return None
+
+
+@numba.njit(cache=True)
+def insertion_reward(
+    site_xpos: np.ndarray,
+    site_xmat: np.ndarray,
+    hole_base: int,
+    tip: int,
+    w1: float,
+    w2: float,
+    reward: np.ndarray,
+) -> None:
+    """r = -w1 ||hole_base - peg_tip||^2 - w2 ||rotvec(R_hole R_tip^T)||^2 (per second)
+    of every world; operations ordered as numpy's."""
+    rotation = np.empty(3)
+    for n in range(reward.shape[0]):
+        distance = 0.0
+        for r in range(3):
+            distance += (site_xpos[n, hole_base, r] - site_xpos[n, tip, r]) ** 2
+        log_relative(
+            site_xmat[n, hole_base].reshape(3, 3), site_xmat[n, tip].reshape(3, 3), rotation
+        )
+        angle = rotation[0] ** 2 + rotation[1] ** 2 + rotation[2] ** 2
+        reward[n] = -w1 * distance - w2 * angle
 
 
 class PegInsertionEnv(ArmTaskEnv):
@@ -318,10 +348,12 @@ class PegInsertionEnv(ArmTaskEnv):
         return np.concatenate(terms, axis=1)
 
     def _substep_reward(self) -> np.ndarray:
-        distance = self.site_pos(self._hole_base) - self.site_pos(self._tip)
-        rotation = self._orientation_error()
+        reward = np.empty(self.num_envs)
         w1, w2 = self.reward_weights
-        return -w1 * np.sum(distance**2, axis=1) - w2 * np.sum(rotation**2, axis=1)
+        insertion_reward(
+            self._site_xpos, self._site_xmat, self._hole_base, self._tip, w1, w2, reward
+        )
+        return reward
 
     def _metric(self) -> np.ndarray:
         distance = np.linalg.norm(self.site_pos(self._hole_base) - self.site_pos(self._tip), axis=1)

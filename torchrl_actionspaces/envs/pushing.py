@@ -27,17 +27,57 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import mujoco
+import numba
 import numpy as np
 
 from torchrl_actionspaces.envs.base import OBS_JOINT_SCALE, ArmTaskEnv
 from torchrl_actionspaces.robot import NUM_JOINTS
-from torchrl_actionspaces.rotations import relative_rotvec
+from torchrl_actionspaces.rotations import log_relative, relative_rotvec
 
 INITIAL_Q = np.array([-0.3964, 0.9037, 0.2983, -1.3277, 0.3214, 1.0627, -0.3716])
 TIP_HEIGHT_M = 1.18
 OBSERVATIONS = {"full": 26, "tip_velocity": 6}
 ORIENTATION_PENALTIES = ("tilt", "rotation")
 PEG_DOWN = np.diag([1.0, -1.0, -1.0])  # the tip frame of "peg straight down", quat (0, 1, 0, 0)
+
+
+@numba.njit(cache=True)
+def pushing_reward(
+    qpos: np.ndarray,
+    xmat: np.ndarray,
+    site_xpos: np.ndarray,
+    site_xmat: np.ndarray,
+    block_qpos: int,
+    block: int,
+    tip: int,
+    target_pos: np.ndarray,
+    target_mat: np.ndarray,
+    weights: np.ndarray,
+    tilt: bool,
+    reward: np.ndarray,
+) -> None:
+    """r = -w1 ||dp|| - w2 ||dtheta|| - w3 (z_tip - 1.18)^2 - w4 alpha^2 (per second) of
+    every world, as the module states: dp = p_block - p_target, dtheta =
+    rotvec(R_target R_block^T), alpha the tilt atan2(||a_xy||, -a_z) of the peg axis a
+    (tilt) or ||rotvec(R_tip R_down^T)|| (not tilt); operations ordered as numpy's."""
+    dtheta, tip_rotation = np.empty(3), np.empty(3)
+    w1, w2, w3, w4 = weights[0], weights[1], weights[2], weights[3]
+    for n in range(reward.shape[0]):
+        d0 = qpos[n, block_qpos] - target_pos[0]
+        d1 = qpos[n, block_qpos + 1] - target_pos[1]
+        d2 = qpos[n, block_qpos + 2] - target_pos[2]
+        position_error = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        log_relative(target_mat, xmat[n, block].reshape(3, 3), dtheta)
+        rotation_error = np.sqrt(dtheta[0] ** 2 + dtheta[1] ** 2 + dtheta[2] ** 2)
+        R_tip = site_xmat[n, tip].reshape(3, 3)
+        if tilt:
+            horizontal = np.sqrt(R_tip[0, 2] * R_tip[0, 2] + R_tip[1, 2] * R_tip[1, 2])
+            angle = np.arctan2(horizontal, -R_tip[2, 2])
+        else:
+            log_relative(R_tip, PEG_DOWN, tip_rotation)
+            angle = np.sqrt(tip_rotation[0] ** 2 + tip_rotation[1] ** 2 + tip_rotation[2] ** 2)
+        height = site_xpos[n, tip, 2] - TIP_HEIGHT_M
+        reward[n] = -w1 * position_error - w2 * rotation_error - w3 * height**2 - w4 * angle**2
 
 
 class PushingEnv(ArmTaskEnv):
@@ -146,22 +186,13 @@ class PushingEnv(ArmTaskEnv):
         )
 
     def _substep_reward(self) -> np.ndarray:
-        position_error = np.linalg.norm(self.block_pos() - self.target_pos, axis=1)
-        rotation_error = np.linalg.norm(relative_rotvec(self.target_mat, self.block_mat()), axis=1)
-        tip_height = self.site_pos(self._tip)[:, 2]
-        tip_mat = self.site_mat(self._tip)
-        if self.orientation_penalty == "tilt":
-            tip_axis = tip_mat[:, :, 2]
-            angle = np.arctan2(np.linalg.norm(tip_axis[:, :2], axis=1), -tip_axis[:, 2])
-        else:
-            angle = np.linalg.norm(relative_rotvec(tip_mat, PEG_DOWN), axis=1)
-        w1, w2, w3, w4 = self.reward_weights
-        return (
-            -w1 * position_error
-            - w2 * rotation_error
-            - w3 * (tip_height - TIP_HEIGHT_M) ** 2
-            - w4 * angle**2
-        )
+        reward = np.empty(self.num_envs)
+        pushing_reward(
+            self._qpos, self._xmat, self._site_xpos, self._site_xmat,
+            self._block_qpos.start, self._block, self._tip, self.target_pos, self.target_mat,
+            np.asarray(self.reward_weights), self.orientation_penalty == "tilt", reward,
+        )  # fmt: skip
+        return reward
 
     def _metric(self) -> np.ndarray:
         start_distance = np.linalg.norm(self.block_start_qpos[:3] - self.target_pos)

@@ -523,12 +523,18 @@ class ControllerTransform(Transform):
             state = self.current_state(base)
         return self._clipped(self.control(setpoint, state))
 
+    def inv(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """A shallow copy of `tensordict` whose action is the last substep's torque (as
+        `Transform.inv`, without its keyword-argument dispatch)."""
+        return self._inv_call(tensordict.clone(recurse=False))
+
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         base = self._base_env()
         action = tensordict.get("action")
         check_float(action, f"{type(self).__name__} action")
         torque = self.run_substeps(base, action.detach().cpu().numpy())
-        tensordict.set("action", torch.as_tensor(torque, dtype=torch.float32, device=base.device))
+        torque = torch.from_numpy(torque.astype(np.float32))
+        tensordict.set("action", torque if base.device.type == "cpu" else torque.to(base.device))
         return tensordict
 
     def transform_action_spec(self, action_spec: TensorSpec) -> TensorSpec:
