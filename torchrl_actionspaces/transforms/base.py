@@ -105,12 +105,11 @@ def gravity_torque(
             if parent[b]:
                 for r in range(6):
                     f[parent[b], r] += f[b, r]
-        for j in range(G.shape[1]):
+        for j in range(G.shape[1]):  # mju_dot of 6: two interleaved pairs, then the tail
             c, fb = cdof[n, j], f[dof_body[j]]
-            G[n, j] = ((c[0] * fb[0] + c[2] * fb[2]) + (c[1] * fb[1] + c[3] * fb[3])) + (
-                c[4] * fb[4]
-            )
-            G[n, j] += c[5] * fb[5]
+            total = (c[0] * fb[0] + c[2] * fb[2]) + (c[1] * fb[1] + c[3] * fb[3])
+            total += c[4] * fb[4]
+            G[n, j] = total + c[5] * fb[5]
 
 
 @numba.njit(cache=True)
