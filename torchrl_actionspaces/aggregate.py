@@ -198,7 +198,7 @@ def plot_profiles(table: Table, out: Path) -> list[Path]:
         ax.set_ylim(0, 1.02)
         ax.grid(alpha=0.3)
         if ax.get_lines():
-            ax.legend(fontsize=8, loc="upper left")
+            ax.legend(fontsize=8, loc="lower right")
         else:
             ax.text(0.5, 0.5, "no runs", ha="center", va="center", transform=ax.transAxes)
     axes[0, 0].set_ylabel("fraction of runs at criterion by tau")
