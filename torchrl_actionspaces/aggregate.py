@@ -34,6 +34,7 @@ from torchrl_actionspaces.analysis import (  # noqa: E402
     CONTROLLER_LABELS,
     GRID_POINTS,
     TASK_LABELS,
+    Cell,
     Table,
     save_figure,
 )
@@ -41,16 +42,17 @@ from torchrl_actionspaces.analysis import (  # noqa: E402
 PI_RESAMPLES = 2_000
 
 
+def counted(table: Table, algorithm: str, task: str) -> dict[str, Cell]:
+    """The cells of one algorithm x task that have runs, by controller in table order."""
+    cells = {c: table.cells[algorithm, task, c] for c in table.controllers}
+    return {c: cell for c, cell in cells.items() if cell.values}
+
+
 def ordering(table: Table, algorithm: str, task: str) -> str:
     """ "impedance 0.19 < inverse dynamics 0.35 ~ joint PD 0.74": the controllers with
     runs, by median (millions of steps; "*" when the median is +inf), `<` where the
     neighbours' intervals are disjoint, `~` where they overlap."""
-    cells = [
-        (c, table.cells[algorithm, task, c])
-        for c in table.controllers
-        if table.cells[algorithm, task, c].values
-    ]
-    cells.sort(key=lambda item: item[1].median)
+    cells = sorted(counted(table, algorithm, task).items(), key=lambda item: item[1].median)
     parts = []
     for i, (controller, cell) in enumerate(cells):
         if i:
@@ -64,11 +66,7 @@ def ordering(table: Table, algorithm: str, task: str) -> str:
 def ranks(table: Table, algorithm: str, task: str) -> dict[str, float]:
     """Rank of each controller with runs by median (1: fewest steps; ties share the mean
     of their ranks)."""
-    medians = {
-        c: table.cells[algorithm, task, c].median
-        for c in table.controllers
-        if table.cells[algorithm, task, c].values
-    }
+    medians = {c: cell.median for c, cell in counted(table, algorithm, task).items()}
     ordered = sorted(medians.values())
     return {
         c: float(np.mean([i + 1 for i, v in enumerate(ordered) if v == m]))
@@ -76,11 +74,14 @@ def ranks(table: Table, algorithm: str, task: str) -> dict[str, float]:
     }
 
 
-def improvement_probability(a: np.ndarray, b: np.ndarray) -> float:
+def improvement_probability(a: np.ndarray, b: np.ndarray) -> float | np.ndarray:
     """P(a run of A needs fewer steps than a run of B): the mean over all pairs of
-    [a_i < b_j] + 0.5 [a_i = b_j] (+inf = +inf is a tie)."""
-    a, b = np.asarray(a, dtype=np.float64)[:, None], np.asarray(b, dtype=np.float64)[None, :]
-    return float(np.mean((a < b) + 0.5 * (a == b)))
+    [a_i < b_j] + 0.5 [a_i = b_j] (+inf = +inf is a tie), over the last axis of each
+    (leading axes, e.g. bootstrap resamples, broadcast: one probability each)."""
+    a = np.asarray(a, dtype=np.float64)[..., :, None]
+    b = np.asarray(b, dtype=np.float64)[..., None, :]
+    p = np.mean((a < b) + 0.5 * (a == b), axis=(-2, -1))
+    return float(p) if p.ndim == 0 else p
 
 
 def probability_of_improvement(
@@ -105,8 +106,7 @@ def probability_of_improvement(
     for a, b in pairs:
         ia = rng.integers(0, len(a), (PI_RESAMPLES, len(a)))
         ib = rng.integers(0, len(b), (PI_RESAMPLES, len(b)))
-        x, y = a[ia][:, :, None], b[ib][:, None, :]
-        resampled += np.mean((x < y) + 0.5 * (x == y), axis=(1, 2))
+        resampled += improvement_probability(a[ia], b[ib])
     resampled /= len(pairs)
     low, high = np.quantile(resampled, [0.025, 0.975])
     return point, (float(low), float(high))
