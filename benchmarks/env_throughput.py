@@ -1,7 +1,7 @@
 """Environment throughput: policy steps per second against the physics-only limit.
 
     python benchmarks/env_throughput.py [--repeats 5] [--steps 60] [--envs 1,16,64]
-        [--threads 1,2] [--tasks ...] [--controllers ...] [--parts]
+        [--threads 1,2] [--fused 0,1] [--tasks ...] [--controllers ...] [--parts]
 
 For each task x controller x num_envs, times `env.step` of make_env (10 substeps of
 control per policy step, one TensorDict round trip, a reset every episode) with each
@@ -10,8 +10,10 @@ the same MjModel, the joint torques that run applied, from the same start states
 single-thread loop of `ctrl = u; mj_step` over the worlds, and `mujoco.rollout` with one
 thread per core. So both sides do the same physics steps on the same trajectory (a
 moving arm costs more to simulate than one at rest). Prints medians over repeats (policy
-steps/s summed over envs) and the ratios ours / raw loop. With --parts, prints instead
-what each part of a policy step costs (us per policy step, medians over repeats).
+steps/s summed over envs) and the ratios ours / raw loop; `--fused 0,1` also times
+ours with the controllers' fused substep kernels off (`fuse_substeps = False`: the same
+numbers from a chain of calls). With --parts, prints instead what each part of a policy
+step costs (us per policy step, medians over repeats).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from mujoco import rollout
 from tensordict import TensorDict
 
 from torchrl_actionspaces import CONTROLLERS, TASKS, make_env
+from torchrl_actionspaces.robot import NUM_JOINTS
 
 SUBSTEPS = 10
 # one recorded episode: the worlds' start data and the torques of each substep (T, N, 7)
@@ -37,11 +40,18 @@ Recording = tuple[mujoco.MjModel, int, list[Segment]]
 
 
 def run_env(
-    task: str, controller: str, num_envs: int, steps: int, threads: int, record: bool = False
+    task: str,
+    controller: str,
+    num_envs: int,
+    steps: int,
+    threads: int,
+    record: bool = False,
+    fused: bool = True,
 ) -> tuple[float, Recording]:
     """Policy steps/s of make_env stepping small random actions (seeded), and with
     `record` the episodes' start data and applied torques (then the time is not used)."""
     env = make_env(task, controller, num_envs=num_envs, seed=0, physics_threads=threads)
+    env.transform.fuse_substeps = fused
     base = env.base_env
     bound = torch.as_tensor(env.transform.bound, dtype=torch.float32)
     generator = torch.Generator().manual_seed(0)
@@ -50,14 +60,14 @@ def run_env(
         for _ in range(steps)
     ]
     segments: list[Segment] = []
-    if record:
-        substep = base.substep
+    if record:  # every substep ends with `advance`, its clipped torque in ctrl
+        advance, ctrl = base.advance, base.torque_arrays()[1]
 
-        def recording_substep(torque_nm: np.ndarray) -> None:
-            segments[-1][1].append(np.clip(torque_nm, -base.torque_limit_nm, base.torque_limit_nm))
-            substep(torque_nm)
+        def recording_advance(any_finished: bool) -> None:
+            segments[-1][1].append(ctrl[:, :NUM_JOINTS].copy())
+            advance(any_finished)
 
-        base.substep = recording_substep
+        base.advance = recording_advance
     episode = base.episode_substeps // SUBSTEPS
     start = time.perf_counter()
     for k, action in enumerate(actions):
@@ -71,8 +81,10 @@ def run_env(
     return rate, (base.model, base.physics_steps_per_substep, episodes)
 
 
-def time_env(task: str, controller: str, num_envs: int, steps: int, threads: int) -> float:
-    return run_env(task, controller, num_envs, steps, threads)[0]
+def time_env(
+    task: str, controller: str, num_envs: int, steps: int, threads: int, fused: bool
+) -> float:
+    return run_env(task, controller, num_envs, steps, threads, fused=fused)[0]
 
 
 def time_raw_loop(recording: Recording) -> float:
@@ -121,7 +133,8 @@ PARTS = (
     ("model quantities", "H, C + G, G, J, pose (`current_state`)"),
     ("setpoint", "the setpoint at t_k (`setpoint`)"),
     ("control law", "the controller's law and inverse dynamics (`control`)"),
-    ("bookkeeping", "clip, divergence check, reward (`substep` without the physics)"),
+    ("fused substep", "quantities, law and clip in one compiled call (`fused_torque`)"),
+    ("bookkeeping", "divergence check, reward (`advance` without the physics)"),
     ("output", "observation, metric and the TensorDict (`_output`)"),
     ("TorchRL and glue", "the rest of `env.step`: TorchRL's step, action conversion"),
 )
@@ -145,11 +158,13 @@ def time_parts(task: str, controller: str, num_envs: int, steps: int) -> dict[st
         return wrapper
 
     base.batch.step = timed(base.batch.step, "physics")
-    base.substep = timed(base.substep, "bookkeeping")
+    base.advance = timed(base.advance, "bookkeeping")
     base._output = timed(base._output, "output")
     ctrl.current_state = timed(ctrl.current_state, "model quantities")
     ctrl.setpoint = timed(ctrl.setpoint, "setpoint")
     ctrl.control = timed(ctrl.control, "control law")
+    if ctrl.fused:
+        ctrl.fused_torque = timed(ctrl.fused_torque, "fused substep")
     bound = torch.as_tensor(ctrl.bound, dtype=torch.float32)
     generator = torch.Generator().manual_seed(0)
     episode = base.episode_substeps // SUBSTEPS
@@ -164,7 +179,7 @@ def time_parts(task: str, controller: str, num_envs: int, steps: int) -> dict[st
             start = time.perf_counter()
             env.step(TensorDict({"action": action}, batch_size=[num_envs]))
             spent["total"] += time.perf_counter() - start
-    spent["bookkeeping"] -= spent["physics"]  # substep() wraps the physics step
+    spent["bookkeeping"] -= spent["physics"]  # advance() wraps the physics step
     spent["TorchRL and glue"] = spent["total"] - sum(spent[name] for name, _ in PARTS[:-1])
     return {name: 1e6 * value / steps for name, value in spent.items()}
 
@@ -193,10 +208,15 @@ def main() -> None:
     parser.add_argument("--controllers", default=",".join(CONTROLLERS))
     parser.add_argument("--threads", default="1,2", help="physics_threads settings of ours")
     parser.add_argument(
+        "--fused", default="1", help="fuse_substeps settings of ours (0: the chain of calls)"
+    )
+    parser.add_argument(
         "--parts", action="store_true", help="instead: us per policy step of each part"
     )
     args = parser.parse_args()
-    thread_settings = [int(t) for t in args.threads.split(",")]
+    variants = [
+        (int(t), bool(int(f))) for t in args.threads.split(",") for f in args.fused.split(",")
+    ]
     torch.set_num_threads(1)
     if args.parts:
         cells = [(t, c) for t in args.tasks.split(",") for c in args.controllers.split(",")]
@@ -209,23 +229,24 @@ def main() -> None:
         f"medians of {args.repeats} runs; policy steps/s summed over envs; baselines replay "
         f"the same torques; rollout with {threads} threads"
     )
-    ours_columns = " | ".join(f"ours x{t}" for t in thread_settings)
-    ratio_columns = " | ".join(f"ours x{t} / raw" for t in thread_settings)
+    names = [f"ours x{t}" + ("" if f else " unfused") for t, f in variants]
+    ours_columns = " | ".join(names)
+    ratio_columns = " | ".join(f"{name} / raw" for name in names)
     print(f"| task | controller | envs | {ours_columns} | raw mj_step | rollout x{threads} | "
           f"{ratio_columns} |")  # fmt: skip
-    print("|" + "---|" * (5 + 2 * len(thread_settings)))
+    print("|" + "---|" * (5 + 2 * len(variants)))
     for task in args.tasks.split(","):
         for num_envs in (int(n) for n in args.envs.split(",")):
             for controller in args.controllers.split(","):
                 _, recording = run_env(task, controller, num_envs, args.steps, 1, record=True)
-                raw, threaded, ours = [], [], {t: [] for t in thread_settings}
+                raw, threaded, ours = [], [], {v: [] for v in variants}
                 for _ in range(args.repeats):  # interleaved, so that load drifts evenly
                     raw.append(time_raw_loop(recording))
                     threaded.append(time_rollout(recording, threads))
-                    for t in thread_settings:
-                        ours[t].append(time_env(task, controller, num_envs, args.steps, t))
+                    for t, f in variants:
+                        ours[t, f].append(time_env(task, controller, num_envs, args.steps, t, f))
                 raw_rate = statistics.median(raw)
-                ours_rates = [statistics.median(ours[t]) for t in thread_settings]
+                ours_rates = [statistics.median(ours[v]) for v in variants]
                 print(
                     f"| {task} | {controller} | {num_envs} | "
                     + " | ".join(f"{o:,.0f}" for o in ours_rates)

@@ -105,20 +105,21 @@ def test_impedance_scales_and_frame_follow_the_task(task, expected):
 def test_policy_step_reward_is_the_sum_of_its_substep_rewards_times_dt(task):
     """The reward of a policy step through make_env is sum_k r(s_k) x 0.01 s over its 10
     substeps, r the task's reward at the state after substep k (recorded here around the
-    base env's substep). A world that diverges in substep 5 gets the rewards of substeps
-    1-4 only: the unstable substep contributes 0 and its episode is over."""
+    base env's `advance`, which every substep ends with). A world that diverges in
+    substep 5 gets the rewards of substeps 1-4 only: the unstable substep contributes 0
+    and its episode is over."""
     env = make_env(task, "joint_pd", num_envs=2, seed=0)
     base = env.base_env
-    substep = base.substep
+    advance = base.advance  # every substep's physics and reward, fused or not
     recorded, blow_up_before = [], {}
 
-    def recording_substep(torque):
+    def recording_advance(any_finished):
         if len(recorded) in blow_up_before:
             base.qvel[blow_up_before[len(recorded)], :7] = 1e15
-        substep(torque)
+        advance(any_finished)
         recorded.append(base._substep_reward().copy())
 
-    base.substep = recording_substep
+    base.advance = recording_advance
     td = env.reset()
     if task == "hammer":  # the reward, -h - hdot of the nail, moves once the nail does
         base.qpos[:, base._nail_qpos] = -0.03
@@ -148,15 +149,15 @@ def test_reward_aggregation_takes_torchrl_multiaction_names(aggregation):
     the last one's. A world that diverges in substep 5 ran 5 substeps, the 5th worth 0."""
     env = make_env("pushing", "joint_pd", num_envs=2, seed=0, reward_aggregation=aggregation)
     base = env.base_env
-    substep, recorded = base.substep, []
+    advance, recorded = base.advance, []
 
-    def recording_substep(torque):
+    def recording_advance(any_finished):
         if len(recorded) == 4:
             base.qvel[1, :7] = 1e15
-        substep(torque)
+        advance(any_finished)
         recorded.append(0.01 * base._substep_reward())
 
-    base.substep = recording_substep
+    base.advance = recording_advance
     td = env.step(env.reset().set("action", torch.tensor([[0.3] * 7, [-0.2] * 7])))
     assert td["next", "unstable"][:, 0].tolist() == [False, True]
     steps = np.array(recorded)

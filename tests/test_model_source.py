@@ -17,6 +17,7 @@ from torchrl.envs import TransformedEnv
 from torchrl_actionspaces import CONTROLLERS, TASKS, make_env
 from torchrl_actionspaces.envs import HammerEnv
 from torchrl_actionspaces.robot import NUM_JOINTS, compile_model, robot_xml
+from torchrl_actionspaces.sweep import CONTROLLER_ORDER as PAPER_CONTROLLERS
 from torchrl_actionspaces.transforms import ImpedanceController, TorqueController
 
 ALL_NEEDS = frozenset({"mass_matrix", "bias", "gravity", "jacobian"})
@@ -107,16 +108,20 @@ def rollout(task: str, controller: str, reuse_simulation: bool, steps: int = 12)
                 [base.qpos, base.qvel, out["observation"].numpy(), out["reward"].numpy()], 1
             )
         )
-    return np.stack(rows), env.transform._simulation is not None
+    ctrl = env.transform
+    return np.stack(rows), ctrl._simulation is not None, ctrl._kernel_arrays is not None
 
 
 @pytest.mark.parametrize("task", TASKS)
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_rollouts_from_the_simulation_equal_those_of_the_own_model(task, controller):
     """With mass_scale 1, reading the model quantities from the simulation gives the
-    same rollout as the controller's own model, bit for bit."""
-    reused, used_simulation = rollout(task, controller, reuse_simulation=True)
-    own, _ = rollout(task, controller, reuse_simulation=False)
+    same rollout as the controller's own model, bit for bit; for the paper's four
+    controllers each substep is then one compiled call (`fused_torque`), which computes
+    the quantities, the law and the clip with the same operations in the same order."""
+    reused, used_simulation, fused = rollout(task, controller, reuse_simulation=True)
+    own, _, _ = rollout(task, controller, reuse_simulation=False)
     assert used_simulation
+    assert fused == (controller in PAPER_CONTROLLERS)
     assert np.abs(np.diff(reused[:, :, :NUM_JOINTS], axis=0)).max() > 1e-3  # the arm moves
     np.testing.assert_array_equal(reused, own)

@@ -218,10 +218,23 @@ class ArmTaskEnv(EnvBase):
         previous state at rest, marked unstable and finished. Positions and velocities
         (site poses, body velocities) are those of the new state.
         """
+        self.advance(self.apply_torque(torque_nm))
+
+    def apply_torque(self, torque_nm: np.ndarray) -> bool:
+        """ctrl = clip(torque, -limit, limit) (N m, (num_envs, 7)) and the positions saved
+        for `advance`; returns whether any world is finished."""
+        return clip_and_save(torque_nm, *self.torque_arrays())
+
+    def torque_arrays(self) -> tuple[np.ndarray, ...]:
+        """The live arrays `apply_torque` reads and writes after the torque, in
+        `clip_and_save`'s order (limit, ctrl, qpos, previous_qpos, finished), for a
+        compiled controller kernel that applies its torque itself."""
+        return self.torque_limit_nm, self._ctrl, self._qpos, self._previous_qpos, self._finished
+
+    def advance(self, any_finished: bool) -> None:
+        """The substep after `apply_torque`: step the worlds not finished, check for
+        divergence, accumulate the reward (see `substep`)."""
         previous_qpos = self._previous_qpos
-        any_finished = clip_and_save(
-            torque_nm, self.torque_limit_nm, self._ctrl, self._qpos, previous_qpos, self._finished
-        )
         active = np.flatnonzero(~self._finished) if any_finished else None
         if active is None or active.size:
             self.batch.step(ids=active, nstep=self.physics_steps_per_substep, stage=_STAGE_VEL)

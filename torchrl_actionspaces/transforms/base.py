@@ -21,7 +21,10 @@ without a second forward pass.
 
 The substeps run on the base env's raw arrays (`ArmTaskEnv.substep`): the inverse
 transform runs the first `substeps - 1` and hands the base env the torque of the last,
-so a policy step costs one TensorDict round trip.
+so a policy step costs one TensorDict round trip. Where the controller reads the
+simulation's quantities, each of those substeps is one compiled call of the controller
+(`fused_torque`: the quantities, its law and the torque clip) and one of the base env
+(`ArmTaskEnv.advance`: the physics, the divergence check, the reward).
 """
 
 from __future__ import annotations
@@ -37,7 +40,12 @@ from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite, TensorSpec
 from torchrl.envs import Transform
 
-from torchrl_actionspaces.envs.base import SUBSTEP_DT_S, ArmTaskEnv, check_finite, check_float
+from torchrl_actionspaces.envs.base import (
+    SUBSTEP_DT_S,
+    ArmTaskEnv,
+    check_finite,
+    check_float,
+)
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.robot import (
     NUM_JOINTS,
@@ -187,6 +195,33 @@ _NO_ROWS, _NO_X = np.empty((0, 0)), np.empty((0, 3))
 _NO_SITES, _NO_H, _NO_J = np.empty((0, 0, 9)), np.empty((0, 3, 3)), np.empty((0, 6, 7))
 
 
+@numba.njit(cache=True)
+def read_quantities(model: tuple, gravity_model: tuple, outputs: tuple) -> None:
+    """`ModelQuantities.state` in one compiled call, into preallocated outputs (H, bias,
+    J, x, R, G), each of size 0 where not needed: `gather_quantities` of `model`, then
+    G by `gravity_torque` of `gravity_model` where it is not empty."""
+    H, bias, J, x, R, G = outputs
+    gather_quantities(*model, H, bias, J, x, R)
+    if G.shape[0] and gravity_model[0].shape[0]:
+        gravity_torque(*gravity_model, G)
+
+
+@dataclass
+class KernelArrays:
+    """What a controller's fused substep kernel reads and writes, all live or
+    preallocated for the env's worlds: `model` and `gravity_model` (the simulation's
+    bound fields and indices, in `gather_quantities`'s and `gravity_torque`'s order),
+    `outputs` (H, bias, J, x, R, G), the arm's q and qdot (views of the worlds' qpos and
+    qvel), and the torque u (N, 7)."""
+
+    model: tuple
+    gravity_model: tuple
+    outputs: tuple
+    q: np.ndarray
+    qdot: np.ndarray
+    u: np.ndarray
+
+
 class ModelQuantities:
     """Reads H, C + G, G, J and the tool-site pose of N worlds from a `mujoco.batch.Batch`
     whose first 7 dofs, joints and bodies after the world are the arm and tool (the
@@ -222,6 +257,12 @@ class ModelQuantities:
         self.parent = model.body_parentid[:num_bodies].copy()
         self.dof_body = model.dof_bodyid[:NUM_JOINTS].copy()
         self.num_bodies = num_bodies
+        a = self.arrays
+        self.model = (
+            a.get("M", _NO_ROWS), self.dense_index, a.get("qfrc_bias", _NO_ROWS),
+            a.get("xaxis", _NO_SITES), a.get("xanchor", _NO_SITES),
+            a.get("site_xpos", _NO_SITES), a.get("site_xmat", _NO_SITES), site_id,
+        )  # fmt: skip
 
     def state(self, q: np.ndarray, qdot: np.ndarray) -> RobotState:
         """The quantities of the first n = len(q) worlds, whose state is (q, qdot)."""
@@ -238,9 +279,7 @@ class ModelQuantities:
                     np.empty((n, 6, NUM_JOINTS)),
                 )
             gather_quantities(
-                a.get("M", _NO_ROWS), self.dense_index, a.get("qfrc_bias", _NO_ROWS),
-                a.get("xaxis", _NO_SITES), a.get("xanchor", _NO_SITES),
-                a.get("site_xpos", _NO_SITES), a.get("site_xmat", _NO_SITES), self.site_id,
+                *self.model,
                 _NO_H if H is None else H, _NO_ROWS if bias is None else bias,
                 _NO_J if state.J is None else state.J, _NO_X if state.x is None else state.x,
                 _NO_H if state.R is None else state.R,
@@ -254,6 +293,30 @@ class ModelQuantities:
                     self.parent, self.dof_body, self.gravity, state.gravity,
                 )  # fmt: skip
         return state
+
+    def kernel_arrays(self, qpos: np.ndarray, qvel: np.ndarray) -> KernelArrays:
+        """Preallocated outputs for all the batch's worlds, whose live qpos and qvel
+        these are, with this batch's fields (a fused kernel's `read_quantities`)."""
+        n, needs = qpos.shape[0], self.needs
+        gravity_model: tuple = (np.empty((0, 0, 10)), np.empty((0, 0, 6)))
+        if "gravity" in needs and self.gravity_on:
+            gravity_model = (
+                self.arrays["cinert"][:, : self.num_bodies], self.arrays["cdof"][:, :NUM_JOINTS],
+            )  # fmt: skip
+        gravity_model += (self.parent, self.dof_body, self.gravity)
+        jacobian = "jacobian" in needs
+        outputs = (
+            np.empty((n, NUM_JOINTS, NUM_JOINTS)) if "mass_matrix" in needs else _NO_H,
+            np.empty((n, NUM_JOINTS)) if "bias" in needs else _NO_ROWS,
+            np.empty((n, 6, NUM_JOINTS)) if jacobian else _NO_J,
+            np.empty((n, 3)) if jacobian else _NO_X,
+            np.empty((n, 3, 3)) if jacobian else _NO_H,
+            np.zeros((n, NUM_JOINTS)) if "gravity" in needs else _NO_ROWS,
+        )
+        return KernelArrays(
+            model=self.model, gravity_model=gravity_model, outputs=outputs,
+            q=qpos[:, :NUM_JOINTS], qdot=qvel[:, :NUM_JOINTS], u=np.empty((n, NUM_JOINTS)),
+        )  # fmt: skip
 
 
 def simulation_matches(simulated: mujoco.MjModel, own: mujoco.MjModel) -> bool:
@@ -304,10 +367,14 @@ class ControllerTransform(Transform):
     Attribute `reuse_simulation` (default True): read the model quantities from the
     simulation's worlds where the controller's model is the simulated robot; False
     computes them from the controller's own model there too (the reference the
-    shortcut is tested against).
+    shortcut is tested against). Attribute `fuse_substeps` (default True): there, run
+    each substep but the last as one compiled call (`fused_torque`) where the controller
+    has one; False calls `current_state`, `control` and the base env's `substep` in turn
+    (the same numbers; the reference the benchmark compares against).
     """
 
     reuse_simulation = True
+    fuse_substeps = True
 
     def __init__(
         self,
@@ -353,6 +420,17 @@ class ControllerTransform(Transform):
     def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
         """Joint torque (N m, (N, 7)) from the held setpoint and the current state."""
         raise NotImplementedError
+
+    def fused_torque(
+        self, setpoint: tuple[np.ndarray, ...], arrays: KernelArrays, torque: tuple
+    ) -> bool:
+        """One compiled call for a substep's `current_state`, `control` and the base
+        env's `apply_torque` (its `torque_arrays`), where `fused` says the controller has
+        one: the same operations in the same order, so the same torque. Returns whether
+        any world is finished."""
+        raise NotImplementedError
+
+    fused = False  # whether the controller defines `fused_torque`
 
     def configure_for_task(self, env: ArmTaskEnv) -> None:
         """Take task-dependent defaults (scales, frames) from the base env."""
@@ -500,6 +578,11 @@ class ControllerTransform(Transform):
             if simulation_matches(base.model, self.model)
             else None
         )  # fmt: skip
+        self._kernel_arrays = (
+            self._simulation.kernel_arrays(base.qpos, base.qvel)
+            if self._simulation is not None and self.fused
+            else None
+        )
         self._bound_env = base
 
     def _base_env(self) -> ArmTaskEnv:
@@ -517,8 +600,15 @@ class ControllerTransform(Transform):
         q, qdot = base.qpos[:, :NUM_JOINTS], base.qvel[:, :NUM_JOINTS]
         state = self.current_state(base)  # at t_k
         setpoint, state = self._setpoint_and_state(action, q, qdot, state)
-        for _ in range(self.substeps - 1):  # the base env clips to the torque limits
-            base.substep(self.control(setpoint, state))
+        arrays = self._kernel_arrays if self.reuse_simulation and self.fuse_substeps else None
+        if arrays is None:
+            for _ in range(self.substeps - 1):  # the base env clips to the torque limits
+                base.substep(self.control(setpoint, state))
+                state = self.current_state(base)
+        elif self.substeps > 1:  # the same, one compiled call per substep
+            torque = base.torque_arrays()
+            for _ in range(self.substeps - 1):
+                base.advance(self.fused_torque(setpoint, arrays, torque))
             state = self.current_state(base)
         return self._clipped(self.control(setpoint, state))
 

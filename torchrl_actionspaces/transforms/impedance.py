@@ -25,8 +25,15 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from torchrl_actionspaces.envs.base import clip_and_save
 from torchrl_actionspaces.rotations import log_relative
-from torchrl_actionspaces.transforms.base import PoseSetpointController, RobotState
+from torchrl_actionspaces.transforms.base import (
+    KernelArrays,
+    PoseSetpointController,
+    RobotState,
+    inverse_dynamics_torque,
+    read_quantities,
+)
 
 
 class ImpedanceController(PoseSetpointController):
@@ -96,6 +103,18 @@ class ImpedanceController(PoseSetpointController):
         qdd = impedance_acceleration(state, setpoint, K, B, self.pinv_damping, self.null_damping_s)
         return self.inverse_dynamics(state, qdd)
 
+    fused = True
+
+    def fused_torque(
+        self, setpoint: tuple[np.ndarray, ...], arrays: KernelArrays, torque: tuple
+    ) -> bool:
+        K, B = self.gains(arrays.q.shape[0])
+        return impedance_substep(
+            setpoint, K, B, self.pinv_damping, self.null_damping_s, self._dt_damping,
+            self.damping, arrays.model, arrays.gravity_model, arrays.outputs, arrays.qdot,
+            arrays.u, torque,
+        )  # fmt: skip
+
 
 def impedance_acceleration(
     state: RobotState,
@@ -114,6 +133,35 @@ def impedance_acceleration(
         K, B, pinv_damping, null_damping_s, qdd,
     )  # fmt: skip
     return qdd
+
+
+@numba.njit(cache=True)
+def impedance_substep(
+    setpoint: tuple,
+    K: np.ndarray,
+    B: np.ndarray,
+    pinv_damping: float,
+    null_damping_s: float,
+    dt_damping: np.ndarray,
+    damping: np.ndarray,
+    model: tuple,
+    gravity_model: tuple,
+    outputs: tuple,
+    qdot: np.ndarray,
+    u: np.ndarray,
+    torque: tuple,
+) -> bool:
+    """A substep's torque, applied: H, C + G, J and the site pose read from the worlds,
+    qdd* of the impedance law (`task_acceleration`) for the setpoint (x_des, R_des,
+    xd_des), u = ID(qdd*) (`inverse_dynamics_torque`), ctrl = clip(u) (`clip_and_save`
+    of the base env's `torque` arrays); whether any world is finished."""
+    read_quantities(model, gravity_model, outputs)
+    H, bias, J, x, R, _ = outputs
+    x_des, R_des, xd_des = setpoint
+    qdd = np.empty_like(u)
+    task_acceleration(J, qdot, x, R, x_des, R_des, xd_des, K, B, pinv_damping, null_damping_s, qdd)
+    inverse_dynamics_torque(H, dt_damping, qdd, bias, damping, qdot, u)
+    return clip_and_save(u, *torque)
 
 
 @numba.njit(cache=True)

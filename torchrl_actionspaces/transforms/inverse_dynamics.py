@@ -13,11 +13,19 @@ and Kd = 2 sqrt(Kp) = 2.098 s^-1 (critical damping); s = 2.0 rad per unit action
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
+from torchrl_actionspaces.envs.base import clip_and_save
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.robot import JOINT_LIMIT_RAD
-from torchrl_actionspaces.transforms.base import JointSetpointController, RobotState
+from torchrl_actionspaces.transforms.base import (
+    JointSetpointController,
+    KernelArrays,
+    RobotState,
+    inverse_dynamics_torque,
+    read_quantities,
+)
 
 
 class InverseDynamicsController(JointSetpointController):
@@ -66,3 +74,42 @@ class InverseDynamicsController(JointSetpointController):
         q_des, qd_des = setpoint
         qdd = self.kp * (q_des - state.q) + self.kd * (qd_des - state.qdot)
         return self.inverse_dynamics(state, qdd)
+
+    fused = True
+
+    def fused_torque(
+        self, setpoint: tuple[np.ndarray, ...], arrays: KernelArrays, torque: tuple
+    ) -> bool:
+        q_des, qd_des = setpoint
+        return inverse_dynamics_substep(
+            q_des, qd_des, self.kp, self.kd, self._dt_damping, self.damping, arrays.model,
+            arrays.gravity_model, arrays.outputs, arrays.q, arrays.qdot, arrays.u, torque,
+        )  # fmt: skip
+
+
+@numba.njit(cache=True)
+def inverse_dynamics_substep(
+    q_des: np.ndarray,
+    qd_des: np.ndarray,
+    kp: float,
+    kd: float,
+    dt_damping: np.ndarray,
+    damping: np.ndarray,
+    model: tuple,
+    gravity_model: tuple,
+    outputs: tuple,
+    q: np.ndarray,
+    qdot: np.ndarray,
+    u: np.ndarray,
+    torque: tuple,
+) -> bool:
+    """A substep's torque, applied: H and C + G read from the worlds, qdd* = Kp (q_des -
+    q) + Kd (qd_des - qdot), u = ID(qdd*) (`inverse_dynamics_torque`), ctrl = clip(u)
+    (`clip_and_save` of the base env's `torque` arrays); whether any world is finished."""
+    read_quantities(model, gravity_model, outputs)
+    qdd = np.empty_like(u)
+    for n in range(u.shape[0]):
+        for j in range(u.shape[1]):
+            qdd[n, j] = kp * (q_des[n, j] - q[n, j]) + kd * (qd_des[n, j] - qdot[n, j])
+    inverse_dynamics_torque(outputs[0], dt_damping, qdd, outputs[1], damping, qdot, u)
+    return clip_and_save(u, *torque)

@@ -14,10 +14,17 @@ on every joint, against 0.0027 m_s with the scaled Kp.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
+from torchrl_actionspaces.envs.base import clip_and_save
 from torchrl_actionspaces.robot import JOINT_LIMIT_RAD, NUM_JOINTS
-from torchrl_actionspaces.transforms.base import JointSetpointController, RobotState
+from torchrl_actionspaces.transforms.base import (
+    JointSetpointController,
+    KernelArrays,
+    RobotState,
+    read_quantities,
+)
 
 KP_PER_KG = 0.27
 KD_DT_S = 0.01
@@ -81,3 +88,42 @@ class JointPDController(JointSetpointController):
         q_des, qd_des = setpoint
         u = self.kp * (q_des - state.q) + self.kd * (qd_des - state.qdot)
         return u + state.gravity if self.gravity_compensation else u
+
+    fused = True
+
+    def fused_torque(
+        self, setpoint: tuple[np.ndarray, ...], arrays: KernelArrays, torque: tuple
+    ) -> bool:
+        q_des, qd_des = setpoint
+        return joint_pd_substep(
+            q_des, qd_des, self.kp, self.kd, self.gravity_compensation, arrays.model,
+            arrays.gravity_model, arrays.outputs, arrays.q, arrays.qdot, arrays.u, torque,
+        )  # fmt: skip
+
+
+@numba.njit(cache=True)
+def joint_pd_substep(
+    q_des: np.ndarray,
+    qd_des: np.ndarray,
+    kp: np.ndarray,
+    kd: np.ndarray,
+    gravity_compensation: bool,
+    model: tuple,
+    gravity_model: tuple,
+    outputs: tuple,
+    q: np.ndarray,
+    qdot: np.ndarray,
+    u: np.ndarray,
+    torque: tuple,
+) -> bool:
+    """A substep's torque, applied: u = Kp (q_des - q) + Kd (qd_des - qdot) (+ G, read
+    from the worlds, with gravity compensation), ctrl = clip(u) (`clip_and_save` of the
+    base env's `torque` arrays); whether any world is finished."""
+    read_quantities(model, gravity_model, outputs)
+    G = outputs[5]
+    for n in range(u.shape[0]):
+        for j in range(u.shape[1]):
+            u[n, j] = kp[j] * (q_des[n, j] - q[n, j]) + kd[j] * (qd_des[n, j] - qdot[n, j])
+            if gravity_compensation:
+                u[n, j] = u[n, j] + G[n, j]
+    return clip_and_save(u, *torque)

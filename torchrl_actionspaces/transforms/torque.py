@@ -10,10 +10,17 @@ u_ff is held over the substeps, G is recomputed each substep.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
+from torchrl_actionspaces.envs.base import clip_and_save
 from torchrl_actionspaces.robot import NUM_JOINTS
-from torchrl_actionspaces.transforms.base import ControllerTransform, RobotState
+from torchrl_actionspaces.transforms.base import (
+    ControllerTransform,
+    KernelArrays,
+    RobotState,
+    read_quantities,
+)
 
 
 class TorqueController(ControllerTransform):
@@ -55,3 +62,35 @@ class TorqueController(ControllerTransform):
     def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
         (u_ff,) = setpoint
         return u_ff + state.gravity if self.gravity_compensation else u_ff.copy()
+
+    fused = True
+
+    def fused_torque(
+        self, setpoint: tuple[np.ndarray, ...], arrays: KernelArrays, torque: tuple
+    ) -> bool:
+        (u_ff,) = setpoint
+        return torque_substep(
+            u_ff, self.gravity_compensation, arrays.model, arrays.gravity_model,
+            arrays.outputs, arrays.u, torque,
+        )  # fmt: skip
+
+
+@numba.njit(cache=True)
+def torque_substep(
+    u_ff: np.ndarray,
+    gravity_compensation: bool,
+    model: tuple,
+    gravity_model: tuple,
+    outputs: tuple,
+    u: np.ndarray,
+    torque: tuple,
+) -> bool:
+    """A substep's torque, applied: u = u_ff (+ G, read from the worlds, with gravity
+    compensation), ctrl = clip(u) (`clip_and_save` of the base env's `torque` arrays);
+    whether any world is finished."""
+    read_quantities(model, gravity_model, outputs)
+    G = outputs[5]
+    for n in range(u.shape[0]):
+        for j in range(u.shape[1]):
+            u[n, j] = u_ff[n, j] + G[n, j] if gravity_compensation else u_ff[n, j]
+    return clip_and_save(u, *torque)
