@@ -40,12 +40,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite, TensorSpec
 from torchrl.envs import Transform
 
-from torchrl_actionspaces.envs.base import (
-    SUBSTEP_DT_S,
-    ArmTaskEnv,
-    check_finite,
-    check_float,
-)
+from torchrl_actionspaces.envs.base import SUBSTEP_DT_S, ArmTaskEnv, check_finite, check_float
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.robot import (
     NUM_JOINTS,
