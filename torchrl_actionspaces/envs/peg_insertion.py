@@ -166,20 +166,23 @@ def site_pose_ik(
     q = np.array(q_seed, dtype=np.float64)
     limit = JOINT_LIMIT_RAD - margin_rad
     jac = np.empty((6, model.nv))
+    jac_pos, jac_rot, j = jac[:3], jac[3:], jac[:, :NUM_JOINTS]
     error = np.empty(6)
+    position_error, rotation_error = error[:3], error[3:]
     quat = np.empty(4)
     regulariser = damping**2 * np.eye(6)
+    # views into `data`, taken once (each attribute access of an MjData builds a new one)
+    arm_q, x, R = data.qpos[:NUM_JOINTS], data.site_xpos[site_id], data.site_xmat[site_id]
     for _ in range(max_iterations):
-        data.qpos[:NUM_JOINTS] = q
+        arm_q[:] = q
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
-        error[:3] = pos - data.site_xpos[site_id]
-        mujoco.mju_mat2Quat(quat, (mat @ data.site_xmat[site_id].reshape(3, 3).T).ravel())
-        mujoco.mju_quat2Vel(error[3:], quat, 1.0)
-        if max(np.linalg.norm(error[:3]), np.linalg.norm(error[3:])) < tolerance:
+        np.subtract(pos, x, out=position_error)
+        mujoco.mju_mat2Quat(quat, (mat @ R.reshape(3, 3).T).ravel())
+        mujoco.mju_quat2Vel(rotation_error, quat, 1.0)
+        if max(np.linalg.norm(position_error), np.linalg.norm(rotation_error)) < tolerance:
             return q
-        mujoco.mj_jacSite(model, data, jac[:3], jac[3:], site_id)
-        j = jac[:, :NUM_JOINTS]
+        mujoco.mj_jacSite(model, data, jac_pos, jac_rot, site_id)
         q = np.clip(q + j.T @ np.linalg.solve(j @ j.T + regulariser, error), -limit, limit)
     return None
 
