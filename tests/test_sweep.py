@@ -14,7 +14,7 @@ import pytest
 import submitit
 
 from torchrl_actionspaces import sweep
-from torchrl_actionspaces.analysis import find_runs, make_table, table_markdown
+from torchrl_actionspaces.analysis import find_runs, make_table, read_episodes, table_markdown
 from torchrl_actionspaces.config import parse_seeds
 
 TINY = ["num_envs=2", "frames_per_batch=256", "logger.backend=none"]
@@ -261,7 +261,7 @@ for i, seed in enumerate(seeds):
     (run_dir / "config.yaml").write_text(f"algorithm: ppo\\nseed: {seed}\\n")
     (run_dir / "fake" / "scalars").mkdir(parents=True, exist_ok=True)
     (run_dir / "fake" / "scalars" / "fps.csv").write_text("100,1.0\\n")
-    (run_dir / "episodes.csv").write_text("end_step,score,return\\n30,1.0,2.0\\n" * 50)
+    (run_dir / "episodes.csv").write_text("end_step,score,return\\n" + "30,1.0,2.0\\n" * 50)
     reason = "budget" if len(seeds) == 1 else "criterion" if i == 0 else "regroup"
     summary = {"complete": reason != "regroup", "stop_reason": reason, "frames": 100,
                "total_frames": int(args["total_frames"]), "steps_to_criterion": None}
@@ -275,7 +275,8 @@ def test_a_regrouping_process_is_followed_by_one_for_the_rest_and_seeds_publish(
     """With exit_on_agent_stop a process exits once a seed stops at the criterion; the
     local launcher then starts one process for the seeds left (resuming them), until none
     is left: 3 seeds, 3 processes of 3, 2 and 1 seeds. Each seed that completes is
-    published without its checkpoints, episodes.csv gzipped losslessly; a second sweep
+    published without its checkpoints, episodes.csv compacted and gzipped losslessly
+    (these values' short forms are their own text); a second sweep
     over an empty root with the published tree launches nothing."""
     recipes = tmp_path / "recipes"
     recipes.mkdir()
@@ -344,3 +345,29 @@ def test_published_runs_give_the_same_table_as_the_run_directories(tmp_path):
         assert np.array_equal(a.scores, b.scores) and np.array_equal(a.end_steps, b.end_steps)
     assert table_markdown(make_table(from_root)) == table_markdown(make_table(from_published))
     assert not list(published.rglob("*.pt"))
+
+
+def test_published_episodes_are_compact_and_read_back_exactly(tmp_path):
+    """Scores and returns are float32 values: a published episodes.csv.gz writes each
+    as the shortest decimal of its float32 (0.1f: 0.1, not 0.10000000149011612), and
+    reading it gives the same float64 numbers as the run's own episodes.csv. A value that
+    is not a float32 number is refused rather than rounded."""
+    values = np.float32([0.1, 1 / 3, -2.5e-7, 0.8]).astype(np.float64)
+    text = "end_step,score,return\n" + "".join(
+        f"{10 * (i + 1)},{v!r},{-v!r}\n" for i, v in enumerate(values.tolist())
+    )
+    assert "0.10000000149011612" in text
+    compact = sweep.compact_episodes(text)
+    assert compact.splitlines()[1] == "10,0.1,-0.1"
+    assert len(compact) < 0.7 * len(text)
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "episodes.csv").write_text(text)
+    sweep.write_episodes_gz(text, tmp_path / "episodes.csv.gz")
+    assert gzip.decompress((tmp_path / "episodes.csv.gz").read_bytes()).decode() == compact
+    own, published = read_episodes(run / "episodes.csv"), read_episodes(tmp_path / "episodes.csv")
+    for a, b in zip(own, published, strict=True):
+        assert np.array_equal(a, b)
+    assert np.array_equal(published[1], values)
+    with pytest.raises(ValueError, match="not a float32"):
+        sweep.compact_episodes("end_step,score,return\n10,0.1,0.0\n")

@@ -101,7 +101,9 @@ class RunResult:
 
 def read_episodes(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """end_step and score columns of an episodes.csv, or of its gzipped copy
-    episodes.csv.gz (a published run); empty arrays when there is neither."""
+    episodes.csv.gz (a published run); empty arrays when there is neither. Scores are
+    float32 values (the env's metric), read as float32 and then widened, so a float64
+    repr and the short float32 one of a published copy give the same number."""
     packed = path.with_name(path.name + ".gz")
     if not path.exists() and not packed.exists():
         return np.empty(0, dtype=np.int64), np.empty(0)
@@ -111,7 +113,7 @@ def read_episodes(path: Path) -> tuple[np.ndarray, np.ndarray]:
     step, score = header.index("end_step"), header.index("score")
     return (
         np.array([int(row[step]) for row in rows], dtype=np.int64),
-        np.array([float(row[score]) for row in rows], dtype=np.float64),
+        np.array([row[score] for row in rows], dtype=np.float32).astype(np.float64),
     )
 
 

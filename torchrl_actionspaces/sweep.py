@@ -42,6 +42,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import submitit
 
 from torchrl_actionspaces.cli import run_cli
@@ -196,8 +197,8 @@ class RunSpec:
 # --- publishing ----------------------------------------------------------------------------
 def publish_seed(spec: RunSpec, seed: int, dest: Path) -> Path | None:
     """Copy a complete seed's small files into `dest` (same layout as the root): its
-    config.yaml, summary.json, CSV logs and episodes.csv, gzipped (episodes.csv.gz, with
-    no timestamp: the same bytes for the same run); no checkpoints, no replay buffer.
+    config.yaml, summary.json, CSV logs and episodes.csv, compacted and gzipped
+    (`write_episodes_gz`: episodes.csv.gz); no checkpoints, no replay buffer.
     Returns the published directory, or None when the seed is not complete."""
     source = spec.run_dir(seed)
     if seed_state(source, spec.total_frames) != "complete":  # not run here, or not done
@@ -210,10 +211,35 @@ def publish_seed(spec: RunSpec, seed: int, dest: Path) -> Path | None:
         shutil.copy2(source / name, target / name)
     for scalars in source.glob("*/scalars"):  # the CSV logger's <exp_name>/scalars/*.csv
         shutil.copytree(scalars, target / scalars.relative_to(source))
-    with open(source / "episodes.csv", "rb") as raw, open(target / "episodes.csv.gz", "wb") as f:
-        with gzip.GzipFile(fileobj=f, mode="wb", mtime=0, filename="") as packed:
-            shutil.copyfileobj(raw, packed)
+    write_episodes_gz((source / "episodes.csv").read_text(), target / "episodes.csv.gz")
     return target
+
+
+def compact_episodes(text: str) -> str:
+    """episodes.csv text with each score and return written as the shortest decimal of
+    its float32 value (they are float32 values: a float64 repr spends 17 digits on
+    them), about 40% smaller. Lossless: a value whose short form does not parse back (as
+    `analysis.read_episodes` does, float32) to the same number keeps its own text; a
+    value that is not a float32 number raises ValueError."""
+    header, *lines = text.splitlines()
+    if not lines:
+        return text
+    fields = np.array([line.split(",") for line in lines])  # (rows, 3) strings
+    values = fields[:, 1:]
+    numbers = values.astype(np.float64)
+    if not np.array_equal(numbers.astype(np.float32), numbers):
+        raise ValueError("episodes.csv holds a score or return that is not a float32 value")
+    short = np.array([[str(v) for v in row] for row in numbers.astype(np.float32)])
+    exact = short.astype(np.float32).astype(np.float64) == numbers
+    fields[:, 1:] = np.where(exact, short, values)
+    return "\n".join([header, *(",".join(row) for row in fields)]) + "\n"
+
+
+def write_episodes_gz(text: str, path: Path) -> None:
+    """`compact_episodes(text)` gzipped to `path`, without a timestamp (the same bytes
+    for the same run)."""
+    with open(path, "wb") as f, gzip.GzipFile(fileobj=f, mode="wb", mtime=0, filename="") as g:
+        g.write(compact_episodes(text).encode())
 
 
 # --- planning ----------------------------------------------------------------------------

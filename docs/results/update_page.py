@@ -2,7 +2,9 @@
 
     python docs/results/update_page.py
 
-Runs the analysis over the committed runs (docs/results/study) into
+Compacts the episodes of newly published seeds (episodes.csv.gz files git does not
+track yet; `sweep.write_episodes_gz`, lossless: committed ones stay as they are), runs
+the analysis over the committed runs (docs/results/study) into
 docs/results/study/analysis, writes the profile's settings (study/settings.md), and
 replaces what is between `<!-- name -->` and `<!-- /name -->` of docs/results/README.md with
 the generated file of that name (table.md, aggregate.md; headings one level down, the
@@ -12,10 +14,12 @@ stays as it is.
 
 from __future__ import annotations
 
+import gzip
 import os
+import subprocess
 from pathlib import Path
 
-from torchrl_actionspaces import analysis, profiles
+from torchrl_actionspaces import analysis, profiles, sweep
 
 RESULTS = Path(__file__).resolve().parent
 STUDY = RESULTS / "study"
@@ -25,8 +29,22 @@ EXPECTED = ["--algorithms", ",".join(ALGORITHMS), "--tasks", ",".join(TASKS)]
 EXPECTED += ["--controllers", ",".join(CONTROLLERS), "--seeds", "0-4"]
 
 
+def compact_new_episodes() -> None:
+    """Rewrite each untracked episodes.csv.gz under the study compactly (the study's
+    frozen sweep publishes the full float64 text)."""
+    untracked = subprocess.run(
+        ["git", "ls-files", "--others", "--exclude-standard", "--", str(STUDY)],
+        capture_output=True, text=True, check=True,
+    ).stdout.split()  # fmt: skip
+    for name in untracked:
+        if name.endswith("episodes.csv.gz"):
+            path = Path(name)
+            sweep.write_episodes_gz(gzip.decompress(path.read_bytes()).decode(), path)
+
+
 def main() -> None:
     os.chdir(RESULTS.parents[1])  # the repository: the tables' notes name paths from it
+    compact_new_episodes()
     out = STUDY / "analysis"
     analysis.main(["docs/results/study", "--out", "docs/results/study/analysis", *EXPECTED])
     settings = profiles.profile_markdown("released", ALGORITHMS, TASKS, CONTROLLERS)
