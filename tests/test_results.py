@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from torchrl_actionspaces import analysis, profiles
-from torchrl_actionspaces.sweep import STUDY_FRAMES
+from torchrl_actionspaces.sweep import STUDY_FIRST_PASS, STUDY_FRAMES
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
@@ -60,8 +60,9 @@ def test_the_results_page_shows_the_committed_table_and_its_command():
 
 def test_every_run_is_accounted_for():
     """Each of the 120 runs is committed and reached the criterion or used its whole
-    budget (PPO 1M, SAC 500k, profile=released), or is listed as missing in the table's
-    notes; nothing but small text files and figures is committed."""
+    budget (PPO 1M, SAC 500k or its first pass's 150k, profile=released), or is listed
+    as missing in the table's notes; nothing but small text files and figures is
+    committed."""
     runs, unreadable = analysis.find_runs([STUDY])
     assert not unreadable
     table = analysis.make_table(
@@ -76,7 +77,9 @@ def test_every_run_is_accounted_for():
         summary = json.loads((run.path / "summary.json").read_text())
         assert summary["stop_reason"] in ("criterion", "budget"), run.name
         if summary["stop_reason"] == "budget":
-            assert run.frames >= STUDY_FRAMES[run.algorithm], run.name
+            # SAC's first pass (the README's study rule) ends at 150k, the second at 500k
+            budget = STUDY_FIRST_PASS.get(run.algorithm, STUDY_FRAMES[run.algorithm])
+            assert run.frames >= budget, run.name
         else:
             assert run.steps_to_criterion == summary["steps_to_criterion"] is not None
         config = (run.path / "config.yaml").read_text()

@@ -63,6 +63,9 @@ EXTRA_CONTROLLERS = ("osc", "variable_impedance")
 RESERVED_KEYS = ("task", "controller", "seed", "seeds", "total_frames", "output_dir", "resume")
 STOP_GRACE_S = 60.0  # how long a stopped run may take to checkpoint before it is killed
 STUDY_FRAMES = {"ppo": 1_000_000, "sac": 500_000}  # the study's budgets per seed
+# SAC reaches its budget in two passes (README, "The study's rule"): every cell to this
+# many steps per seed, then the cells with a seed short of the criterion on to 500k
+STUDY_FIRST_PASS = {"sac": 150_000}
 
 
 def seed_state(run_dir: Path, total_frames: int) -> str:
