@@ -8,8 +8,8 @@ the analysis over the committed runs (docs/results/study) into
 docs/results/study/analysis, writes the profile's settings (study/settings.md), and
 replaces what is between `<!-- name -->` and `<!-- /name -->` of docs/results/README.md with
 the generated file of that name (table.md, aggregate.md; headings one level down, the
-missing runs counted instead of listed). The hand-written text between the blocks
-stays as it is.
+missing runs counted instead of listed; policies.md, from `docs/make_images.py
+--study`, when it is there). The hand-written text between the blocks stays as it is.
 """
 
 from __future__ import annotations
@@ -50,8 +50,13 @@ def main() -> None:
     settings = profiles.profile_markdown("released", ALGORITHMS, TASKS, CONTROLLERS)
     (STUDY / "settings.md").write_text(settings)
     page = (RESULTS / "README.md").read_text()
-    for name in ("table.md", "aggregate.md"):
-        body = (out / name).read_text().split("\n", 1)[1].strip()  # without its title
+    blocks = {"table.md": out, "aggregate.md": out, "policies.md": STUDY / "videos"}
+    for name, where in blocks.items():
+        if not (where / name).exists():  # policies.md: docs/make_images.py --study ROOT
+            continue
+        body = (where / name).read_text().strip()
+        if body.startswith("# "):  # without its title
+            body = body.split("\n", 1)[1].strip()
         lines = body.splitlines()
         missing = [line for line in lines if line.startswith("- missing: ")]
         lines = [line for line in lines if line not in missing]
