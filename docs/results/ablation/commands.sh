@@ -21,6 +21,9 @@ sac() { sweep --root "$ROOT/$1" --tasks hammer --algorithms sac --total-frames 1
 # PPO, peg insertion with impedance, 1M steps: the clearance and the learning rate
 peg() { sweep --root "$ROOT/$1" --tasks peg_insertion --algorithms ppo --controllers impedance \
     --total-frames 1000000 "${@:2}"; }
+# PPO, pushing with impedance and inverse dynamics, 1M steps
+push() { sweep --root "$ROOT/$1" --tasks pushing --algorithms ppo \
+    --controllers impedance,inverse_dynamics --total-frames 1000000 "${@:2}"; }
 
 # in order of what the code reading suggests matters most
 # The rows "released" (PPO hammering, SAC hammering, PPO peg insertion with impedance)
@@ -29,6 +32,10 @@ peg() { sweep --root "$ROOT/$1" --tasks peg_insertion --algorithms ppo --control
 ppo paper                                              # the paper profile
 ppo ppo_lr released=ppo_lr                             # learning rate 1e-3
 sac sac_paper
+# Added 2026-12-16, 20:05 UTC, after the study's PPO pushing cells (profile=released)
+# stayed at a rolling 0.6-0.8 through 1M steps: the released pushing observation is
+# the tip velocity alone (no positions); this row is released with the paper's.
+push push_observation profile=released paper=pushing_observation
 peg peg_paper
 peg peg_clearance_lr released=peg_clearance,ppo_lr
 peg peg_clearance released=peg_clearance
