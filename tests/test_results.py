@@ -61,8 +61,8 @@ def test_the_results_page_shows_the_committed_table_and_its_command():
 def test_every_run_is_accounted_for():
     """Each of the 120 runs is committed and reached the criterion or used its whole
     budget (PPO 1M, SAC 500k or its first pass's 150k, profile=released), or is listed
-    as missing in the table's notes; nothing but small text files and figures is
-    committed."""
+    as missing in the table's notes; nothing but small text files, figures and the
+    policies' short clips is committed."""
     runs, unreadable = analysis.find_runs([STUDY])
     assert not unreadable
     table = analysis.make_table(
@@ -87,5 +87,9 @@ def test_every_run_is_accounted_for():
     missing = {note.removeprefix("missing: ") for note in table.notes if note.startswith("missing")}
     assert len(committed) + len(missing) == 120
     assert all(note.startswith("missing: ") for note in table.notes), table.notes
-    suffixes = {path.suffix for path in STUDY.rglob("*") if path.is_file()}
-    assert suffixes <= {".yaml", ".json", ".gz", ".csv", ".md", ".tex", ".png", ".pdf"}
+    files = [path for path in STUDY.rglob("*") if path.is_file()]
+    small = {".yaml", ".json", ".gz", ".csv", ".md", ".tex", ".png", ".pdf"}
+    videos = [path for path in files if path.suffix in (".gif", ".mp4")]
+    assert {path.suffix for path in files} - {".gif", ".mp4"} <= small
+    # the policies' pictures (docs/make_images.py --study): short clips, under 1 MB each
+    assert all(p.parent == STUDY / "videos" and p.stat().st_size < 2**20 for p in videos)
