@@ -1,4 +1,8 @@
-"""The ablation table and curves from settings' run directories with known answers."""
+"""The ablation table and curves from settings' run directories with known answers, and
+the committed ablation table from its committed runs."""
+
+import shlex
+from pathlib import Path
 
 from test_analysis import STEP, learns_after, png_size, write_run
 
@@ -42,3 +46,17 @@ def test_a_longer_run_read_at_the_ablations_budget(tmp_path):
     assert "pushing" not in "".join(rows)
     assert main(argv) == 0  # no horizon: as run
     assert "| released | 0.18, 0.38 |" in (tmp_path / "out" / "table.md").read_text()
+
+
+def test_the_committed_ablation_table_is_what_its_command_gives(tmp_path, monkeypatch):
+    """docs/results/ablation/README.md's command, run over the committed runs, writes the
+    committed table.md byte for byte."""
+    results = Path(__file__).resolve().parents[1] / "docs" / "results"
+    readme = (results / "ablation" / "README.md").read_text()
+    start = readme.index("python -m torchrl_actionspaces.ablation")
+    command = shlex.split(readme[start : readme.index("```", start)].replace("\\\n", " "))
+    out = command.index("--out")
+    command[out + 1] = str(tmp_path)
+    monkeypatch.chdir(results.parents[1])  # the command's paths are from the repository
+    assert main(command[3:]) == 0
+    assert (tmp_path / "table.md").read_text() == (results / "ablation" / "table.md").read_text()
