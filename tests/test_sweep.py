@@ -351,7 +351,7 @@ def test_published_episodes_are_compact_and_read_back_exactly(tmp_path):
     """Scores and returns are float32 values: a published episodes.csv.gz writes each
     as the shortest decimal of its float32 (0.1f: 0.1, not 0.10000000149011612), and
     reading it gives the same float64 numbers as the run's own episodes.csv. A value that
-    is not a float32 number is refused rather than rounded."""
+    is not a float32 number is refused rather than rounded, leaving the file as it was."""
     values = np.float32([0.1, 1 / 3, -2.5e-7, 0.8]).astype(np.float64)
     text = "end_step,score,return\n" + "".join(
         f"{10 * (i + 1)},{v!r},{-v!r}\n" for i, v in enumerate(values.tolist())
@@ -371,3 +371,8 @@ def test_published_episodes_are_compact_and_read_back_exactly(tmp_path):
     assert np.array_equal(published[1], values)
     with pytest.raises(ValueError, match="not a float32"):
         sweep.compact_episodes("end_step,score,return\n10,0.1,0.0\n")
+    before = (tmp_path / "episodes.csv.gz").read_bytes()
+    with pytest.raises(ValueError, match="not a float32"):  # the published file is kept
+        sweep.write_episodes_gz("end_step,score,return\n10,0.1,0.0\n", tmp_path / "episodes.csv.gz")
+    assert (tmp_path / "episodes.csv.gz").read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir() if p.is_file()] == ["episodes.csv.gz"]

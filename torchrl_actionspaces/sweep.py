@@ -240,9 +240,12 @@ def compact_episodes(text: str) -> str:
 
 def write_episodes_gz(text: str, path: Path) -> None:
     """`compact_episodes(text)` gzipped to `path`, without a timestamp (the same bytes
-    for the same run)."""
-    with open(path, "wb") as f, gzip.GzipFile(fileobj=f, mode="wb", mtime=0, filename="") as g:
-        g.write(compact_episodes(text).encode())
+    for the same run). Atomic: a reader sees the old file or the new one, and a text
+    that cannot be compacted raises before `path` is touched."""
+    data = gzip.compress(compact_episodes(text).encode(), mtime=0)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
 
 
 # --- planning ----------------------------------------------------------------------------

@@ -15,9 +15,12 @@ missing runs counted instead of listed; policies.md, from `docs/make_images.py
 from __future__ import annotations
 
 import gzip
+import json
 import os
 import subprocess
 from pathlib import Path
+
+import numpy as np
 
 from torchrl_actionspaces import analysis, profiles, sweep
 
@@ -31,15 +34,33 @@ EXPECTED += ["--controllers", ",".join(CONTROLLERS), "--seeds", "0-4"]
 
 def compact_new_episodes() -> None:
     """Rewrite each untracked episodes.csv.gz under the study compactly (the study's
-    frozen sweep publishes the full float64 text)."""
+    frozen sweep publishes the full float64 text), once it holds every episode its
+    summary.json counts (the sweep publishes while this runs)."""
     untracked = subprocess.run(
         ["git", "ls-files", "--others", "--exclude-standard", "--", str(STUDY)],
         capture_output=True, text=True, check=True,
     ).stdout.split()  # fmt: skip
     for name in untracked:
-        if name.endswith("episodes.csv.gz"):
-            path = Path(name)
-            sweep.write_episodes_gz(gzip.decompress(path.read_bytes()).decode(), path)
+        path = Path(name)
+        if path.name != "episodes.csv.gz":
+            continue
+        summary = path.with_name("summary.json")
+        try:  # the sweep may be writing it right now: leave it for the next run
+            text = gzip.decompress(path.read_bytes()).decode()
+            episodes = json.loads(summary.read_text())["episodes"]
+        except (OSError, EOFError, ValueError, KeyError):
+            episodes, text = None, ""
+        if episodes is None or len(text.splitlines()) != episodes + 1:
+            print(f"{path}: not completely published yet, left as it is")
+        elif not already_compact(text):
+            sweep.write_episodes_gz(text, path)
+
+
+def already_compact(text: str) -> bool:
+    """Whether every score and return of an episodes.csv text is written as the
+    shortest decimal of its float32 (an earlier run of this script compacted it)."""
+    values = [field for line in text.splitlines()[1:] for field in line.split(",")[1:]]
+    return all(str(np.float32(value)) == value for value in values)
 
 
 def main() -> None:
