@@ -25,6 +25,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from torchrl_actionspaces import TASKS, make_env
+from torchrl_actionspaces.analysis import CONTROLLER_LABELS, TASK_LABELS
 from torchrl_actionspaces.defaults import ALGORITHMS
 from torchrl_actionspaces.evaluate import evaluate_policy, write_gif, write_video
 from torchrl_actionspaces.policy import load_policies
@@ -32,9 +33,6 @@ from torchrl_actionspaces.sweep import CONTROLLER_ORDER
 
 IMAGES = Path(__file__).parent / "images"
 VIDEOS = Path(__file__).parent / "results" / "study" / "videos"
-NAMES = {"impedance": "impedance", "inverse_dynamics": "inverse dynamics"}
-NAMES |= {"joint_pd": "joint PD", "torque": "torque"}
-TASK_NAMES = {"peg_insertion": "peg insertion", "hammer": "hammering", "pushing": "pushing"}
 
 
 def stills(width: int = 400, height: int = 300) -> list[Path]:
@@ -104,7 +102,8 @@ def study_videos(
     episodes (evaluation seed 0), side by side, as a GIF (the first episode) and an mp4;
     and policies.md (pasted into the results page): the figures and each policy's mean
     score over `evaluation` such episodes."""
-    rows = ["| algorithm, task | " + " | ".join(NAMES[c] for c in CONTROLLER_ORDER) + " |"]
+    columns = " | ".join(CONTROLLER_LABELS[c] for c in CONTROLLER_ORDER)
+    rows = [f"| algorithm, task | {columns} |"]
     rows.append("|---" * (len(CONTROLLER_ORDER) + 1) + "|")
     paths, figures = [], []
     for algorithm in ALGORITHMS:
@@ -126,18 +125,19 @@ def study_videos(
                 )
                 panels.append(split_episodes(frames, result["lengths"][:episodes]))
                 scores = result["scores"][:episodes]
-                labels.append([f"{NAMES[controller]}  score {s:.2f}" for s in scores])
+                labels.append([f"{CONTROLLER_LABELS[controller]}  score {s:.2f}" for s in scores])
                 low, high = result["ci95"]
                 cells.append(
                     f"{result['mean_score']:.2f} [{low:.2f}, {high:.2f}] "
                     f"at {agent.frames / 1e6:.2f}M"
                 )
-            rows.append(f"| {algorithm.upper()}, {TASK_NAMES[task]} | " + " | ".join(cells) + " |")
+            rows.append(f"| {algorithm.upper()}, {TASK_LABELS[task]} | " + " | ".join(cells) + " |")
             frames = side_by_side(panels, labels)
+            first = max(len(panel[0]) for panel in panels)  # the first episode's frames
             name = f"{algorithm}_{task}"
-            paths.append(write_gif(VIDEOS / f"{name}.gif", frames[: len(frames) // episodes]))
+            paths.append(write_gif(VIDEOS / f"{name}.gif", frames[:first]))
             paths.append(write_video(VIDEOS / f"{name}.mp4", frames))
-            title = f"{algorithm.upper()}, {TASK_NAMES[task]}"
+            title = f"{algorithm.upper()}, {TASK_LABELS[task]}"
             figures += [f"![{title}](study/videos/{name}.gif)", ""]
             figures += [f"{title}, three episodes: [`{name}.mp4`](study/videos/{name}.mp4)", ""]
     note = (
