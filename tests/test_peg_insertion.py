@@ -8,8 +8,8 @@ from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
 from torchrl_actionspaces.envs import PegInsertionEnv
-from torchrl_actionspaces.envs.peg_insertion import INWARD, site_pose_ik
-from torchrl_actionspaces.robot import robot_model
+from torchrl_actionspaces.envs.peg_insertion import IK_JOINT_MARGIN_RAD, INWARD, site_pose_ik
+from torchrl_actionspaces.robot import JOINT_LIMIT_RAD, robot_model
 
 PEG_RADIUS_M = 0.006725
 DEPTH_M = 0.05
@@ -258,3 +258,47 @@ def test_metric_is_one_within_1_cm_of_the_hole_base():
 def test_bad_clearance_raises():
     with pytest.raises(ValueError, match="hole_clearance_m"):
         PegInsertionEnv(hole_clearance_m=0.0)
+
+
+def textbook_ik(model, data, site_id, pos, mat, q_seed, margin_rad):
+    """`site_pose_ik`'s damped least squares written plainly (np.clip, np.linalg.norm,
+    the Jacobian's frames every iteration), as it was before its Python was trimmed."""
+    q = np.array(q_seed, dtype=np.float64)
+    limit = JOINT_LIMIT_RAD - margin_rad
+    jac, error, quat = np.empty((6, model.nv)), np.empty(6), np.empty(4)
+    for _ in range(30):
+        data.qpos[:7] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        error[:3] = pos - data.site_xpos[site_id]
+        mujoco.mju_mat2Quat(quat, (mat @ data.site_xmat[site_id].reshape(3, 3).T).ravel())
+        mujoco.mju_quat2Vel(error[3:], quat, 1.0)
+        if max(np.linalg.norm(error[:3]), np.linalg.norm(error[3:])) < 1e-7:
+            return q
+        mujoco.mj_jacSite(model, data, jac[:3], jac[3:], site_id)
+        j = jac[:, :7]
+        step = j.T @ np.linalg.solve(j @ j.T + 1e-6 * np.eye(6), error)
+        q = np.clip(q + step, -limit, limit)
+    return None
+
+
+def test_ik_equals_the_textbook_iteration_bit_for_bit():
+    """The start states rest on the IK: its trimmed loop must give the plain one's q
+    exactly (same operations in the same order), converged or not, over 40 targets."""
+    model = robot_model("peg", gravity=False)
+    data = mujoco.MjData(model)
+    tip = model.site("peg_tip").id
+    env = PegInsertionEnv(num_envs=1, seed=7)
+    rng = np.random.default_rng(0)
+    found = 0
+    for _ in range(40):
+        pos, mat = env.sample_hole_pose()
+        pos = pos + rng.uniform(-0.2, 0.2, 3)
+        seed = rng.uniform(-1, 1, 7)
+        ours = site_pose_ik(model, data, tip, pos, mat @ INWARD, seed)
+        plain = textbook_ik(model, data, tip, pos, mat @ INWARD, seed, IK_JOINT_MARGIN_RAD)
+        assert (ours is None) == (plain is None)
+        if ours is not None:
+            found += 1
+            assert np.array_equal(ours, plain)
+    assert 5 < found < 40  # both branches exercised

@@ -37,6 +37,7 @@ Metric: 1.0 when ||hole_base - peg_tip|| < 1 cm, else 0.0.
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 
@@ -164,26 +165,33 @@ def site_pose_ik(
     (m, rad). Uses `data` (of an arm-only `model`) as scratch.
     """
     q = np.array(q_seed, dtype=np.float64)
-    limit = JOINT_LIMIT_RAD - margin_rad
+    upper = JOINT_LIMIT_RAD - margin_rad
+    lower = -upper
     jac = np.empty((6, model.nv))
     jac_pos, jac_rot, j = jac[:3], jac[3:], jac[:, :NUM_JOINTS]
     error = np.empty(6)
     position_error, rotation_error = error[:3], error[3:]
     quat = np.empty(4)
+    relative = np.empty((3, 3))
     regulariser = damping**2 * np.eye(6)
     # views into `data`, taken once (each attribute access of an MjData builds a new one)
-    arm_q, x, R = data.qpos[:NUM_JOINTS], data.site_xpos[site_id], data.site_xmat[site_id]
+    arm_q, x = data.qpos[:NUM_JOINTS], data.site_xpos[site_id]
+    R_transposed = data.site_xmat[site_id].reshape(3, 3).T
     for _ in range(max_iterations):
         arm_q[:] = q
         mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
         np.subtract(pos, x, out=position_error)
-        mujoco.mju_mat2Quat(quat, (mat @ R.reshape(3, 3).T).ravel())
+        np.matmul(mat, R_transposed, out=relative)
+        mujoco.mju_mat2Quat(quat, relative.ravel())
         mujoco.mju_quat2Vel(rotation_error, quat, 1.0)
-        if max(np.linalg.norm(position_error), np.linalg.norm(rotation_error)) < tolerance:
+        # |e| as np.linalg.norm computes it, sqrt(e . e), without its dispatch
+        distance = math.sqrt(position_error.dot(position_error))
+        if max(distance, math.sqrt(rotation_error.dot(rotation_error))) < tolerance:
             return q
+        mujoco.mj_comPos(model, data)  # the Jacobian's com-based frames
         mujoco.mj_jacSite(model, data, jac_pos, jac_rot, site_id)
-        q = np.clip(q + j.T @ np.linalg.solve(j @ j.T + regulariser, error), -limit, limit)
+        q = q + j.T @ np.linalg.solve(j @ j.T + regulariser, error)
+        np.minimum(np.maximum(q, lower, out=q), upper, out=q)  # np.clip's result
     return None
 
 
