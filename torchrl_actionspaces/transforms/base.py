@@ -24,7 +24,8 @@ transform runs the first `substeps - 1` and hands the base env the torque of the
 so a policy step costs one TensorDict round trip. Where the controller reads the
 simulation's quantities, each of those substeps is one compiled call of the controller
 (`fused_torque`: the quantities, its law and the torque clip) and one of the base env
-(`ArmTaskEnv.advance`: the physics, the divergence check, the reward).
+(`ArmTaskEnv.advance`: the physics, the divergence check, the reward); the last
+substep's torque is that call's too.
 """
 
 from __future__ import annotations
@@ -362,10 +363,11 @@ class ControllerTransform(Transform):
     Attribute `reuse_simulation` (default True): read the model quantities from the
     simulation's worlds where the controller's model is the simulated robot; False
     computes them from the controller's own model there too (the reference the
-    shortcut is tested against). Attribute `fuse_substeps` (default True): there, run
-    each substep but the last as one compiled call (`fused_torque`) where the controller
-    has one; False calls `current_state`, `control` and the base env's `substep` in turn
-    (the same numbers; the reference the benchmark compares against).
+    shortcut is tested against). Attribute `fuse_substeps` (default True): there, each
+    substep's torque is one compiled call (`fused_torque`) where the controller has one
+    (the last one's is handed to the base env's step, which applies it); False calls
+    `current_state`, `control` and the base env's `substep` in turn (the same numbers;
+    the reference the benchmark compares against).
     """
 
     reuse_simulation = True
@@ -600,11 +602,12 @@ class ControllerTransform(Transform):
             for _ in range(self.substeps - 1):  # the base env clips to the torque limits
                 base.substep(self.control(setpoint, state))
                 state = self.current_state(base)
-        elif self.substeps > 1:  # the same, one compiled call per substep
+        else:  # the same, one compiled call per substep, the last one's u returned
             torque = base.torque_arrays()
             for _ in range(self.substeps - 1):
                 base.advance(self.fused_torque(setpoint, arrays, torque))
-            state = self.current_state(base)
+            self.fused_torque(setpoint, arrays, torque)  # its ctrl is set again by the caller
+            return self._clipped(arrays.u.copy())
         return self._clipped(self.control(setpoint, state))
 
     def inv(self, tensordict: TensorDictBase) -> TensorDictBase:
