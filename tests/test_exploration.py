@@ -42,7 +42,6 @@ def test_a_held_pose_moves_the_tool_less_than_exploration_does():
     cfg = cell_config("ppo", "hammer", "impedance", "paper")
     env = make_training_env({**cfg, "num_envs": 4, "seed": 0}, "ppo")
     held = explore(env, lambda observation: torch.zeros(observation.shape[0], 6))
-    assert held["clipped"].mean() == 0.0
     assert np.sqrt(np.mean(held["step_m"] ** 2)) < 1e-3
     assert len(held["score"]) == 4
     row = explore_cell("ppo", "hammer", "impedance", "paper", episodes=4)

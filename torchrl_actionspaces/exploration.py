@@ -20,9 +20,12 @@ SAC: the squashed Gaussian). Per cell it reports:
 - return: the mean and standard deviation of the episode return (SAC: times its
   reward scale, as its critic sees it);
 - critic lag (PPO): PPO2 clips the value prediction to within cliprange of its value
-  at the rollout, so each update moves V(s) by at most eps and the critic needs at
-  least |mean return - mean V(s_0)| / eps updates, each `frames_per_batch` steps, to
-  reach the start states' return (`critic_lag_steps`).
+  at the rollout (past it a sample's value gradient is zero), so each update moves
+  V(s) by about eps, and a fixed policy's critic needs about
+  |mean return - mean V(s_0)| / eps updates, each `frames_per_batch` steps, to reach
+  the start states' return (`critic_lag_steps`). An estimate, not a bound on learning
+  time: a last step can overshoot, shared weights move V(s_0) through other states,
+  and a learning policy's return moves.
 
 Writes `exploration.md` (one table per algorithm x task) and `exploration.json` to DIR.
 """
@@ -37,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tensordict import TensorDict
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import step_mdp
 
@@ -76,9 +80,9 @@ class Exploration:
 def critic_lag_steps(
     returns: np.ndarray, values: np.ndarray, clip_epsilon: float, frames_per_batch: int
 ) -> float:
-    """Fewest environment steps before PPO2's clipped critic can predict the start
+    """Environment steps before PPO2's clipped critic predicts a fixed policy's start
     states' mean return: ceil(|mean(returns) - mean(values)| / eps) updates of
-    `frames_per_batch` steps each (the value may move eps per update)."""
+    `frames_per_batch` steps each (the value moves about eps per update)."""
     updates = np.ceil(abs(float(np.mean(returns)) - float(np.mean(values))) / clip_epsilon)
     return float(updates * frames_per_batch)
 
@@ -163,8 +167,13 @@ def explore_cell(
 
     def act(observation: torch.Tensor) -> torch.Tensor:
         if algorithm == "ppo" and not initial_values:
+            if policy.normalizer is not None:  # what the critic sees, as the policy does
+                data = TensorDict({"observation": observation}, batch_size=[len(observation)])
+                observation_seen = policy.normalizer._step(data, data).get("observation")
+            else:
+                observation_seen = observation
             with torch.no_grad():
-                initial_values.append(agents.value(observation.unsqueeze(0)).reshape(-1))
+                initial_values.append(agents.value(observation_seen.unsqueeze(0)).reshape(-1))
         return policy(observation)
 
     result = explore(env, act)
