@@ -55,7 +55,7 @@ from torchrl_actionspaces.policy import Policy, single_agent
 from torchrl_actionspaces.profiles import DIFFERENCES, PROFILES
 from torchrl_actionspaces.robot import TOOL_SITES
 from torchrl_actionspaces.runs import seed_everything
-from torchrl_actionspaces.sweep import CONTROLLER_ORDER, RECIPES
+from torchrl_actionspaces.sweep import CONTROLLER_ORDER, RECIPES, parse_list
 
 
 @dataclass
@@ -241,14 +241,6 @@ def markdown(rows: Sequence[Exploration]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _names(text: str, valid: Sequence[str], what: str) -> list[str]:
-    names = [name for name in text.split(",") if name]
-    unknown = [name for name in names if name not in valid]
-    if unknown or not names:
-        raise InputError(f"unknown {what} {unknown or text!r}; valid: {', '.join(valid)}")
-    return names
-
-
 def main(argv: list[str]) -> list[Exploration]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", default="hammer")
@@ -264,11 +256,11 @@ def main(argv: list[str]) -> list[Exploration]:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         raise InputError(f"--episodes must be at least 1, got {args.episodes}")
-    algorithms = _names(args.algorithms, ALGORITHMS, "algorithm")
-    tasks = _names(args.tasks, list(TASKS), "task")
-    controllers = _names(args.controllers, list(CONTROLLERS), "controller")
-    profiles = _names(args.profiles, list(PROFILES), "profile")
-    released = _names(args.released, list(DIFFERENCES), "difference") if args.released else []
+    algorithms = parse_list(args.algorithms, ALGORITHMS, "algorithm")
+    tasks = parse_list(args.tasks, tuple(TASKS), "task")
+    controllers = parse_list(args.controllers, tuple(CONTROLLERS), "controller")
+    profiles = parse_list(args.profiles, PROFILES, "profile")
+    released = parse_list(args.released, tuple(DIFFERENCES), "difference") if args.released else []
     rows = []
     for algorithm in algorithms:
         for task in tasks:

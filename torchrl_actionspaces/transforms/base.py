@@ -607,7 +607,7 @@ class ControllerTransform(Transform):
             for _ in range(self.substeps - 1):
                 base.advance(self.fused_torque(setpoint, arrays, torque))
             self.fused_torque(setpoint, arrays, torque)  # its ctrl is set again by the caller
-            return self._clipped(arrays.u.copy())
+            return self._clipped(arrays.u)  # a new array
         return self._clipped(self.control(setpoint, state))
 
     def inv(self, tensordict: TensorDictBase) -> TensorDictBase:
