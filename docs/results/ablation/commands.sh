@@ -45,3 +45,11 @@ ppo inverse_dynamics_form --controllers inverse_dynamics released=inverse_dynami
 ppo released_but_lr profile=released paper=ppo_lr      # everything released but the rate
 ppo hammer_observation released=hammer_observation,nail_observation_scale  # 16 numbers
 sac sac_hammer_observation released=hammer_observation,nail_observation_scale
+# Added 2026-12-17, 01:00 UTC, before it ran, and started then beside this script: SAC
+# joint PD's Box (0.2 of each joint's half range, both profiles) moves an untrained
+# agent's tool 17 mm per step, against 72-111 mm with the other controllers (README,
+# "Why", item 3). This row is profile=released with the Box at the full half range: the
+# smallest of 0.2, 0.4, 0.6 and 1.0 half ranges (17, 34, 53, 86 mm) whose untrained tool
+# step is at least torque's (76 mm), chosen before training.
+sac sac_jpd_box --controllers joint_pd profile=released \
+    "controller_settings.bound=[2.96706,2.0944,2.96706,2.0944,2.96706,2.0944,3.05433]"
