@@ -55,3 +55,19 @@ def test_bad_input_is_refused():
         main(["--released", "ppo_lr,no_such_row", "--episodes", "2"])
     with pytest.raises(InputError, match="episodes"):
         main(["--episodes", "0"])
+    with pytest.raises(InputError, match="bound-scales"):
+        main(["--bound-scales", "1,0", "--episodes", "2"])
+    with pytest.raises(InputError, match="bound-scales"):
+        main(["--bound-scales", "wide", "--episodes", "2"])
+
+
+def test_the_bound_scales_how_far_sac_moves_joint_pds_tool():
+    """SAC squashes onto the Box and joint PD's setpoint is q(t_k) + 0.4 a, so a bound
+    twice as wide doubles every setpoint step of the same draws. With the low joint PD
+    gains the tool's step follows the setpoint's, so the RMS tool step doubles too
+    (measured 2.02 over 128 episodes; 16 episodes here, 20% allowed for the arm's
+    nonlinearity and the sampling)."""
+    narrow = explore_cell("sac", "hammer", "joint_pd", "released", episodes=16)
+    wide = explore_cell("sac", "hammer", "joint_pd", "released", episodes=16, bound_scale=2.0)
+    assert wide.profile == "released x2" and narrow.profile == "released"
+    assert wide.tool_step_mm / narrow.tool_step_mm == pytest.approx(2.0, rel=0.2)

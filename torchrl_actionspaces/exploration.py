@@ -2,9 +2,11 @@
 
     python -m torchrl_actionspaces.exploration [--tasks hammer] [--controllers ...]
         [--profiles paper,released] [--released ROWS] [--algorithms ppo,sac]
-        [--episodes 64] [--seed 0] [--out DIR]
+        [--bound-scales 1] [--episodes 64] [--seed 0] [--out DIR]
 
-(controllers: the paper's four by default; osc and variable_impedance on request).
+(controllers: the paper's four by default; osc and variable_impedance on request;
+`--bound-scales 1,5`: each cell also with its action bound times 5, a row labelled
+"x5": the Box, in policy units, sets how far an untrained policy moves the arm).
 
 For each cell, the recipe's own networks for `seed`, untrained (built as
 `recipes/<algorithm>.py` builds agent `seed`'s), act for `episodes` episodes in the env
@@ -48,7 +50,7 @@ from torchrl_actionspaces import CONTROLLERS, TASKS
 from torchrl_actionspaces.analysis import CONTROLLER_LABELS, TASK_LABELS
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.config import load_config
-from torchrl_actionspaces.defaults import ALGORITHMS, default_reward_scale
+from torchrl_actionspaces.defaults import ALGORITHMS, controller_defaults, default_reward_scale
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.make import make_training_env
 from torchrl_actionspaces.policy import Policy, single_agent
@@ -65,7 +67,7 @@ class Exploration:
     algorithm: str
     task: str
     controller: str
-    profile: str  # the profile, "+" each difference switched to its released value
+    profile: str  # the profile, "+" each difference switched, " x<s>" a bound scale s
     episodes: int
     clipped: float  # fraction of action components beyond the bound
     tool_step_mm: float  # RMS tool-site displacement per policy step
@@ -155,10 +157,17 @@ def explore_cell(
     episodes: int = 64,
     seed: int = 0,
     released: Sequence[str] = (),
+    bound_scale: float = 1.0,
 ) -> Exploration:
     """The untrained agent `seed` of the cell's recipe (`cell_config`), `episodes`
-    episodes side by side."""
+    episodes side by side, with the controller's action bound times `bound_scale`."""
+    if not bound_scale > 0:
+        raise InputError(f"a bound scale must be positive, got {bound_scale}")
     cfg = cell_config(algorithm, task, controller, profile, released)
+    if bound_scale != 1.0:
+        settings = {**controller_defaults(controller, algorithm), **cfg["controller_settings"]}
+        bound = (bound_scale * np.asarray(settings["bound"], dtype=float)).tolist()
+        cfg["controller_settings"] = {**cfg["controller_settings"], "bound": bound}
     env = make_training_env({**cfg, "num_envs": episodes, "seed": seed}, algorithm)
     seed_everything(seed)
     agents = single_agent(algorithm, env, cfg["hidden"])
@@ -191,7 +200,7 @@ def explore_cell(
         algorithm=algorithm,
         task=task,
         controller=controller,
-        profile="+".join([profile, *released]),
+        profile="+".join([profile, *released]) + (f" x{bound_scale:g}" if bound_scale != 1 else ""),
         episodes=episodes,
         clipped=float(result["clipped"].mean()),
         tool_step_mm=1e3 * float(np.sqrt(np.mean(result["step_m"] ** 2))),
@@ -250,6 +259,9 @@ def main(argv: list[str]) -> list[Exploration]:
     parser.add_argument(
         "--released", default="", help="differences switched to their released value"
     )
+    parser.add_argument(
+        "--bound-scales", default="1", help="factors on each controller's action bound"
+    )
     parser.add_argument("--episodes", type=int, default=64)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None, help="write the table and json here")
@@ -261,16 +273,24 @@ def main(argv: list[str]) -> list[Exploration]:
     controllers = parse_list(args.controllers, tuple(CONTROLLERS), "controller")
     profiles = parse_list(args.profiles, PROFILES, "profile")
     released = parse_list(args.released, tuple(DIFFERENCES), "difference") if args.released else []
+    try:
+        scales = [float(s) for s in args.bound_scales.split(",")]
+    except ValueError:
+        raise InputError(f"--bound-scales takes numbers, got {args.bound_scales!r}") from None
+    if not all(s > 0 for s in scales):
+        raise InputError(f"--bound-scales must be positive, got {args.bound_scales!r}")
     rows = []
     for algorithm in algorithms:
         for task in tasks:
             for controller in controllers:
                 for profile in profiles:
-                    row = explore_cell(
-                        algorithm, task, controller, profile, args.episodes, args.seed, released
-                    )
-                    print(f"{algorithm} {task} {controller} {profile}: {row}", flush=True)
-                    rows.append(row)
+                    for scale in scales:
+                        row = explore_cell(
+                            algorithm, task, controller, profile, args.episodes, args.seed,
+                            released, scale,
+                        )  # fmt: skip
+                        print(f"{algorithm} {task} {controller} {row.profile}: {row}", flush=True)
+                        rows.append(row)
     table = markdown(rows)
     print(table)
     if args.out is not None:
