@@ -88,6 +88,10 @@ def test_start_state_and_contacts():
     }
     assert pairs == {frozenset(("block", "pushing_table"))}
     np.testing.assert_allclose([d.contact[i].pos[2] for i in range(d.ncon)], 1.17, atol=1e-4)
+    # the block's errors at the start: 10 cm short in y, and the target's +45 deg of yaw
+    dp, dtheta = env.block_error()
+    np.testing.assert_allclose(dp[0], [0.0, -0.1, 0.0], atol=1e-5)
+    np.testing.assert_allclose(dtheta[0], [0.0, 0.0, np.pi / 4], atol=1e-6)
 
 
 def test_block_at_rest_stays_upright_and_still_for_2_s():

@@ -171,6 +171,13 @@ class PushingEnv(ArmTaskEnv):
         """Block orientation in every world, (num_envs, 3, 3)."""
         return self.body_mat(self._block)
 
+    def block_error(self) -> tuple[np.ndarray, np.ndarray]:
+        """The reward's block errors in every world: dp = p_block - p_target (m) and
+        dtheta = rotvec(R_target R_block^T) (rad), each (num_envs, 3)."""
+        return self.block_pos() - self.target_pos, relative_rotvec(
+            self.target_mat, self.block_mat()
+        )
+
     def _observation(self) -> np.ndarray:
         if self.observation == "tip_velocity":
             return OBS_JOINT_SCALE * self.site_velocity(self._tip)

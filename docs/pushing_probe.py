@@ -1,0 +1,94 @@
+"""Where the trained pushing policies leave the block: its final position and rotation
+error against the target, for each seed of each PPO pushing cell.
+
+    python docs/pushing_probe.py --study /work/runs/study [--ablation /work/runs/ablation]
+
+Reads the final checkpoints under the sweep's --root (not committed) and writes
+`docs/results/study/pushing_final_pose.md`. Per seed: the episode with the mean action
+(pushing's start is fixed, so one episode says it all) and 32 episodes sampled from the
+policy (evaluation seed 0): the score (1 - |dp| / 10 cm), dp = p_block - p_target (cm)
+and |dtheta| = |rotvec(R_target R_block^T)| (degrees; 45 at the start). `--ablation`
+adds the `push_observation` row's seeds (the released profile with the paper's
+26-number observation).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import torch
+from torchrl.envs.utils import step_mdp
+
+from torchrl_actionspaces.analysis import CONTROLLER_LABELS
+from torchrl_actionspaces.evaluate import evaluation_env
+from torchrl_actionspaces.policy import LoadedPolicy, load_policies
+from torchrl_actionspaces.sweep import CONTROLLER_ORDER
+
+OUT = Path(__file__).parent / "results" / "study" / "pushing_final_pose.md"
+SAMPLED = 32
+
+
+def final_errors(agent: LoadedPolicy, episodes: int, deterministic: bool) -> dict:
+    """Score, dp (m, (episodes, 3)) and |dtheta| (rad) at the end of `episodes` episodes."""
+    env = evaluation_env(agent.cfg, agent.algorithm, episodes, 0)
+    td = env.reset()
+    finished = torch.zeros(episodes, dtype=torch.bool)
+    while not finished.all():
+        td.set("action", agent.policy(td.get("observation"), deterministic))
+        td = env.step(td)
+        finished |= td.get(("next", "done")).reshape(-1)
+        td = step_mdp(td)
+    dp, dtheta = env.base_env.block_error()  # finished worlds hold their last state
+    score = td.get("metric").reshape(-1).numpy()
+    env.close()
+    return {"score": score, "dp": dp, "dtheta": np.linalg.norm(dtheta, axis=1)}
+
+
+def rows(label: str, run_dir: Path) -> list[str]:
+    lines = []
+    for agent in load_policies(run_dir):
+        mean = final_errors(agent, 1, deterministic=True)
+        sampled = final_errors(agent, SAMPLED, deterministic=False)
+        dx, dy, _ = 100 * mean["dp"][0]
+        lines.append(
+            f"| {label} | {agent.seed} | {agent.frames / 1e6:.2f} | {mean['score'][0]:.2f} "
+            f"| {dx:+.1f} | {dy:+.1f} | {np.degrees(mean['dtheta'][0]):.0f} "
+            f"| {sampled['score'].mean():.2f} "
+            f"| {100 * np.linalg.norm(sampled['dp'], axis=1).mean():.1f} "
+            f"| {np.degrees(sampled['dtheta']).mean():.0f} |"
+        )
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--study", type=Path, required=True, help="the study's sweep --root")
+    parser.add_argument("--ablation", type=Path, help="the ablation's ROOT")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    lines = [
+        "Where the trained PPO pushing policies leave the block (`python docs/pushing_probe.py"
+        " --study ROOT --ablation ROOT`, from the final checkpoints). Start: dp = (0, -10, 0)"
+        " cm, |dtheta| = 45 deg.",
+        "",
+        "| cell | seed | trained (M steps) | mean action: score | dp_x (cm) | dp_y (cm) "
+        f"| dtheta (deg) | {SAMPLED} sampled: score | abs dp (cm) | dtheta (deg) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for controller in CONTROLLER_ORDER:
+        label = CONTROLLER_LABELS[controller]
+        lines += rows(label, args.study / "ppo" / "pushing" / controller)
+    if args.ablation is not None:
+        for controller in ("impedance", "inverse_dynamics"):
+            label = f"{CONTROLLER_LABELS[controller]}, `push_observation`"
+            lines += rows(
+                label, args.ablation / "push_observation" / "ppo" / "pushing" / controller
+            )
+    OUT.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
