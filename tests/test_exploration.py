@@ -59,6 +59,10 @@ def test_bad_input_is_refused():
         main(["--bound-scales", "1,0", "--episodes", "2"])
     with pytest.raises(InputError, match="bound-scales"):
         main(["--bound-scales", "wide", "--episodes", "2"])
+    with pytest.raises(InputError, match="bound-scales"):
+        main(["--bound-scales", "inf", "--episodes", "2"])
+    with pytest.raises(InputError, match="seed"):
+        main(["--seed", "-1", "--episodes", "2"])
 
 
 def test_the_bound_scales_how_far_sac_moves_joint_pds_tool():

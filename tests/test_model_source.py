@@ -125,3 +125,25 @@ def test_rollouts_from_the_simulation_equal_those_of_the_own_model(task, control
     assert fused == (controller in PAPER_CONTROLLERS)
     assert np.abs(np.diff(reused[:, :, :NUM_JOINTS], axis=0)).max() > 1e-3  # the arm moves
     np.testing.assert_array_equal(reused, own)
+
+
+class LimpImpedance(ImpedanceController):
+    """The impedance controller's setpoints with a law of its own: no torque at all."""
+
+    def control(self, setpoint, state):
+        return np.zeros_like(state.q)
+
+
+def test_a_subclass_with_its_own_law_is_stepped_through_that_law():
+    """A subclass that changes only `control` must not run its parent's compiled
+    kernel: with zero torque the arm falls under pushing's gravity, where the impedance
+    law (its kernel) holds it, joint speeds after 0.1 s well apart."""
+    assert ImpedanceController().fused and not LimpImpedance().fused
+    speeds = []
+    for controller in (ImpedanceController(), LimpImpedance()):
+        env = TransformedEnv(make_env("pushing", "torque", num_envs=2, seed=0).base_env, controller)
+        env.reset()
+        env.step(TensorDict({"action": torch.zeros(2, 6)}, batch_size=[2]))
+        speeds.append(np.abs(env.base_env.qvel[:, :NUM_JOINTS]).max())
+    held, limp = speeds
+    assert held < 0.05 < 0.2 < limp

@@ -76,10 +76,11 @@ def test_every_run_is_accounted_for():
     for run in committed.values():
         summary = json.loads((run.path / "summary.json").read_text())
         assert summary["stop_reason"] in ("criterion", "budget"), run.name
+        # SAC's first pass (the README's study rule) ends at 150k, the second at 500k
+        budgets = {STUDY_FRAMES[run.algorithm], STUDY_FIRST_PASS.get(run.algorithm)} - {None}
+        assert summary["total_frames"] in budgets, run.name
         if summary["stop_reason"] == "budget":
-            # SAC's first pass (the README's study rule) ends at 150k, the second at 500k
-            budget = STUDY_FIRST_PASS.get(run.algorithm, STUDY_FRAMES[run.algorithm])
-            assert run.frames >= budget, run.name
+            assert run.frames >= summary["total_frames"], run.name
         else:
             assert run.steps_to_criterion == summary["steps_to_criterion"] is not None
         config = (run.path / "config.yaml").read_text()

@@ -369,10 +369,16 @@ def test_published_episodes_are_compact_and_read_back_exactly(tmp_path):
     for a, b in zip(own, published, strict=True):
         assert np.array_equal(a, b)
     assert np.array_equal(published[1], values)
+    assert sweep.compact_episodes(compact) == compact  # compacting again changes nothing
+    # a non-finite score (never written by the env, but readable) keeps its own text
+    assert sweep.compact_episodes("end_step,score,return\n10,nan,0.0\n").endswith("10,nan,0.0\n")
+    not_float32 = "end_step,score,return\n10,0.123456789012345,0.0\n"  # 15 digits, float64
     with pytest.raises(ValueError, match="not a float32"):
-        sweep.compact_episodes("end_step,score,return\n10,0.1,0.0\n")
+        sweep.compact_episodes(not_float32)
+    with pytest.raises(ValueError, match="row 2 has not 3 fields"):
+        sweep.compact_episodes("end_step,score,return\n10,0.5,0.0\n20,0.5\n")
     before = (tmp_path / "episodes.csv.gz").read_bytes()
     with pytest.raises(ValueError, match="not a float32"):  # the published file is kept
-        sweep.write_episodes_gz("end_step,score,return\n10,0.1,0.0\n", tmp_path / "episodes.csv.gz")
+        sweep.write_episodes_gz(not_float32, tmp_path / "episodes.csv.gz")
     assert (tmp_path / "episodes.csv.gz").read_bytes() == before
     assert [p.name for p in tmp_path.iterdir() if p.is_file()] == ["episodes.csv.gz"]

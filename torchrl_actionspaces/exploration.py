@@ -36,13 +36,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
-from tensordict import TensorDict
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import step_mdp
 
@@ -161,8 +161,8 @@ def explore_cell(
 ) -> Exploration:
     """The untrained agent `seed` of the cell's recipe (`cell_config`), `episodes`
     episodes side by side, with the controller's action bound times `bound_scale`."""
-    if not bound_scale > 0:
-        raise InputError(f"a bound scale must be positive, got {bound_scale}")
+    if not (math.isfinite(bound_scale) and bound_scale > 0):
+        raise InputError(f"a bound scale must be positive and finite, got {bound_scale}")
     cfg = cell_config(algorithm, task, controller, profile, released)
     if bound_scale != 1.0:
         settings = {**controller_defaults(controller, algorithm), **cfg["controller_settings"]}
@@ -172,17 +172,13 @@ def explore_cell(
     seed_everything(seed)
     agents = single_agent(algorithm, env, cfg["hidden"])
     policy = Policy(algorithm, agents, env)
+    policy.normalizer = None  # with obs_norm the training env normalises, as in training
     initial_values = []
 
     def act(observation: torch.Tensor) -> torch.Tensor:
         if algorithm == "ppo" and not initial_values:
-            if policy.normalizer is not None:  # what the critic sees, as the policy does
-                data = TensorDict({"observation": observation}, batch_size=[len(observation)])
-                observation_seen = policy.normalizer._step(data, data).get("observation")
-            else:
-                observation_seen = observation
             with torch.no_grad():
-                initial_values.append(agents.value(observation_seen.unsqueeze(0)).reshape(-1))
+                initial_values.append(agents.value(observation.unsqueeze(0)).reshape(-1))
         return policy(observation)
 
     result = explore(env, act)
@@ -200,7 +196,7 @@ def explore_cell(
         algorithm=algorithm,
         task=task,
         controller=controller,
-        profile="+".join([profile, *released]) + (f" x{bound_scale:g}" if bound_scale != 1 else ""),
+        profile="+".join([profile, *released]) + scale_label(bound_scale),
         episodes=episodes,
         clipped=float(result["clipped"].mean()),
         tool_step_mm=1e3 * float(np.sqrt(np.mean(result["step_m"] ** 2))),
@@ -211,6 +207,13 @@ def explore_cell(
         return_std=float(np.std(returns)),
         critic_lag_steps=lag,
     )
+
+
+def scale_label(scale: float) -> str:
+    """The label suffix " x<scale>" of a bound scale other than 1 (short if exact)."""
+    if scale == 1.0:
+        return ""
+    return f" x{scale:g}" if float(f"{scale:g}") == scale else f" x{scale!r}"
 
 
 def markdown(rows: Sequence[Exploration]) -> str:
@@ -277,8 +280,10 @@ def main(argv: list[str]) -> list[Exploration]:
         scales = [float(s) for s in args.bound_scales.split(",")]
     except ValueError:
         raise InputError(f"--bound-scales takes numbers, got {args.bound_scales!r}") from None
-    if not all(s > 0 for s in scales):
-        raise InputError(f"--bound-scales must be positive, got {args.bound_scales!r}")
+    if not all(math.isfinite(s) and s > 0 for s in scales):
+        raise InputError(f"--bound-scales must be positive and finite, got {args.bound_scales!r}")
+    if args.seed < 0:
+        raise InputError(f"--seed must be at least 0, got {args.seed}")
     rows = []
     for algorithm in algorithms:
         for task in tasks:

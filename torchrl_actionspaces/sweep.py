@@ -36,6 +36,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -221,31 +222,45 @@ def publish_seed(spec: RunSpec, seed: int, dest: Path) -> Path | None:
 def compact_episodes(text: str) -> str:
     """episodes.csv text with each score and return written as the shortest decimal of
     its float32 value (they are float32 values: a float64 repr spends 17 digits on
-    them), about 40% smaller. Lossless: a value whose short form does not parse back (as
-    `analysis.read_episodes` does, float32) to the same number keeps its own text; a
-    value that is not a float32 number raises ValueError."""
+    them), about 40% smaller. Lossless and idempotent: a value whose short form does not
+    parse back (as `analysis.read_episodes` does, float32) to the same number keeps its
+    own text, one already short stays; a value that is neither a float32 number's exact
+    decimal nor its shortest one, or a row without 3 fields, raises ValueError."""
     header, *lines = text.splitlines()
     if not lines:
         return text
-    fields = np.array([line.split(",") for line in lines])  # (rows, 3) strings
+    rows = [line.split(",") for line in lines]
+    ragged = [i for i, row in enumerate(rows) if len(row) != 3]
+    if ragged:
+        raise ValueError(f"episodes.csv row {ragged[0] + 1} has not 3 fields: {lines[ragged[0]]!r}")
+    fields = np.array(rows)  # (rows, 3) strings
     values = fields[:, 1:]
-    numbers = values.astype(np.float64)
-    if not np.array_equal(numbers.astype(np.float32), numbers):
+    numbers = values.astype(np.float32)
+    short = np.array([[str(v) for v in row] for row in numbers])
+    exact = numbers.astype(np.float64) == values.astype(np.float64)  # a float32's full text
+    if not np.all(exact | (short == values)):
         raise ValueError("episodes.csv holds a score or return that is not a float32 value")
-    short = np.array([[str(v) for v in row] for row in numbers.astype(np.float32)])
-    exact = short.astype(np.float32).astype(np.float64) == numbers
-    fields[:, 1:] = np.where(exact, short, values)
+    fields[:, 1:] = np.where(short.astype(np.float32) == numbers, short, values)
     return "\n".join([header, *(",".join(row) for row in fields)]) + "\n"
 
 
 def write_episodes_gz(text: str, path: Path) -> None:
     """`compact_episodes(text)` gzipped to `path`, without a timestamp (the same bytes
-    for the same run). Atomic: a reader sees the old file or the new one, and a text
-    that cannot be compacted raises before `path` is touched."""
+    for the same run). Atomic: a reader sees the old file or the new one (each writer
+    its own temporary file, synced before it replaces `path`), and a text that cannot
+    be compacted raises before `path` is touched."""
     data = gzip.compress(compact_episodes(text).encode(), mtime=0)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    with tempfile.NamedTemporaryFile(
+        dir=path.parent, prefix=path.name + ".", suffix=".tmp", delete=False
+    ) as tmp:
+        tmp.write(data)
+        tmp.flush()
+        os.fsync(tmp.fileno())
+    try:
+        os.replace(tmp.name, path)
+    finally:
+        if os.path.exists(tmp.name):
+            os.unlink(tmp.name)
 
 
 # --- planning ----------------------------------------------------------------------------
@@ -424,7 +439,10 @@ def launch_local(
                         queue.insert(0, rest)
                     if publish is not None:
                         for seed in spec.seeds:
-                            publish_seed(spec, seed, publish)
+                            try:  # one seed that cannot be copied must not stop the others
+                                publish_seed(spec, seed, publish)
+                            except (OSError, ValueError) as error:
+                                print(f"could not publish {name} seed {seed}: {error}", flush=True)
     finally:
         if running:
             print(f"stopping {len(running)} runs (they checkpoint; run the sweep again to resume)")

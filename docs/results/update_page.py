@@ -53,7 +53,10 @@ def compact_new_episodes() -> None:
         if episodes is None or len(text.splitlines()) != episodes + 1:
             print(f"{path}: not completely published yet, left as it is")
         elif not already_compact(text):
-            sweep.write_episodes_gz(text, path)
+            try:
+                sweep.write_episodes_gz(text, path)
+            except (OSError, ValueError) as error:  # the others are still compacted
+                print(f"{path}: not compacted ({error}), left as it is")
 
 
 def already_compact(text: str) -> bool:
@@ -73,7 +76,7 @@ def main() -> None:
     page = (RESULTS / "README.md").read_text()
     blocks = {"table.md": out, "aggregate.md": out, "policies.md": STUDY / "videos"}
     for name, where in blocks.items():
-        if not (where / name).exists():  # policies.md: docs/make_images.py --study ROOT
+        if name == "policies.md" and not (where / name).exists():  # docs/make_images.py
             continue
         body = (where / name).read_text().strip()
         if body.startswith("# "):  # without its title
@@ -85,6 +88,8 @@ def main() -> None:
             lines.append(f"- {len(missing)} runs missing, listed in `study/analysis/table.md`")
         body = "\n".join("#" + line if line.startswith("## ") else line for line in lines)
         begin, end = f"<!-- {name} -->\n", f"<!-- /{name} -->"
+        if begin not in page or end not in page:
+            raise ValueError(f"{RESULTS / 'README.md'} has no `{begin.strip()}` ... `{end}` block")
         start, stop = page.index(begin) + len(begin), page.index(end)
         page = page[:start] + body + "\n" + page[stop:]
     (RESULTS / "README.md").write_text(page)

@@ -427,7 +427,17 @@ class ControllerTransform(Transform):
         any world is finished."""
         raise NotImplementedError
 
-    fused = False  # whether the controller defines `fused_torque`
+    @property
+    def fused(self) -> bool:
+        """Whether the controller has a `fused_torque` of its own law: one defined by the
+        class that defines its `control` (a subclass that changes the law alone keeps the
+        chain of calls instead of its parent's kernel)."""
+
+        def owner(name: str) -> type:
+            return next(k for k in type(self).__mro__ if name in k.__dict__)
+
+        kernel = owner("fused_torque")
+        return kernel is not ControllerTransform and kernel is owner("control")
 
     def configure_for_task(self, env: ArmTaskEnv) -> None:
         """Take task-dependent defaults (scales, frames) from the base env."""

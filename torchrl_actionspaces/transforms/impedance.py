@@ -103,8 +103,6 @@ class ImpedanceController(PoseSetpointController):
         qdd = impedance_acceleration(state, setpoint, K, B, self.pinv_damping, self.null_damping_s)
         return self.inverse_dynamics(state, qdd)
 
-    fused = True
-
     def fused_torque(
         self, setpoint: tuple[np.ndarray, ...], arrays: KernelArrays, torque: tuple
     ) -> bool:

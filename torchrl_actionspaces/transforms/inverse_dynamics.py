@@ -75,8 +75,6 @@ class InverseDynamicsController(JointSetpointController):
         qdd = self.kp * (q_des - state.q) + self.kd * (qd_des - state.qdot)
         return self.inverse_dynamics(state, qdd)
 
-    fused = True
-
     def fused_torque(
         self, setpoint: tuple[np.ndarray, ...], arrays: KernelArrays, torque: tuple
     ) -> bool:

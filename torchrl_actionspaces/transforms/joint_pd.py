@@ -89,8 +89,6 @@ class JointPDController(JointSetpointController):
         u = self.kp * (q_des - state.q) + self.kd * (qd_des - state.qdot)
         return u + state.gravity if self.gravity_compensation else u
 
-    fused = True
-
     def fused_torque(
         self, setpoint: tuple[np.ndarray, ...], arrays: KernelArrays, torque: tuple
     ) -> bool:

@@ -63,8 +63,6 @@ class TorqueController(ControllerTransform):
         (u_ff,) = setpoint
         return u_ff + state.gravity if self.gravity_compensation else u_ff.copy()
 
-    fused = True
-
     def fused_torque(
         self, setpoint: tuple[np.ndarray, ...], arrays: KernelArrays, torque: tuple
     ) -> bool:
