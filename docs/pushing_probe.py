@@ -32,6 +32,7 @@ SAMPLED = 32
 
 def final_errors(agent: LoadedPolicy, episodes: int, deterministic: bool) -> dict:
     """Score, dp (m, (episodes, 3)) and |dtheta| (rad) at the end of `episodes` episodes."""
+    torch.manual_seed(0)  # the policy's draws (evaluation seed 0), as evaluate_policy
     env = evaluation_env(agent.cfg, agent.algorithm, episodes, 0)
     td = env.reset()
     finished = torch.zeros(episodes, dtype=torch.bool)
