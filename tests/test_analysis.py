@@ -216,3 +216,33 @@ def test_comparison_with_committed_runs(tmp_path):
     assert committed.startswith("0.22 [") and committed.endswith("(5)")
     assert f"| ppo/hammer/impedance | 0.38 | {committed} | no |" in text
     assert "| ppo/hammer/torque | 0.13 | not committed yet | - |" in text
+
+
+def test_figures_are_palette_pngs_and_reproducible(tmp_path):
+    """A figure's PNG is stored with a palette of at most 256 colours (a third of the
+    bytes of full colour for these line plots), its pixels within a palette step of
+    the full-colour rendering, and the same figure gives the same bytes twice."""
+    import matplotlib.pyplot as plt
+    from PIL import Image
+
+    def figure():
+        fig, ax = plt.subplots(figsize=(4, 3))
+        x = np.linspace(0, 1, 200)
+        for k in range(4):
+            ax.plot(x, x**k, label=f"k={k}")
+            ax.fill_between(x, x**k - 0.05, x**k + 0.05, alpha=0.3)
+        ax.legend()
+        return fig
+
+    first, second = tmp_path / "a.png", tmp_path / "b.png"
+    analysis.save_figure(figure(), [first])
+    analysis.save_figure(figure(), [second])
+    assert first.read_bytes() == second.read_bytes()
+    image = Image.open(first)
+    assert image.mode == "P" and len(image.getcolors(256)) <= 256
+    fig = figure()
+    fig.savefig(tmp_path / "full.png", dpi=120)
+    full = np.asarray(Image.open(tmp_path / "full.png").convert("RGB"), dtype=float)
+    palette = np.asarray(image.convert("RGB"), dtype=float)
+    assert palette.shape == full.shape
+    assert np.abs(palette - full).mean() < 0.5  # of 255 (a blank figure: 14)

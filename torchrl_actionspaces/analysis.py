@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import gzip
+import io
 import itertools
 import json
 from collections.abc import Sequence
@@ -27,6 +28,7 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 import yaml
+from PIL import Image
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -414,10 +416,18 @@ def comparison_markdown(table: Table, reference: Table, where: Path) -> str:
 # --- the curves --------------------------------------------------------------------------
 def save_figure(fig, paths: list[Path], dpi: int = 120) -> list[Path]:
     """Write `fig` to each of `paths` (PNG, PDF), the PDF without its creation date, so
-    the same data gives the same bytes (and a regenerated figure no new commit)."""
+    the same data gives the same bytes (and a regenerated figure no new commit). A PNG
+    is stored with a 256-colour palette, about a third of the bytes of full colour, as
+    committed figures are rewritten with every new run."""
     for path in paths:
-        metadata = {"CreationDate": None} if path.suffix == ".pdf" else {}
-        fig.savefig(path, dpi=dpi, metadata=metadata)
+        if path.suffix == ".png":
+            buffer = io.BytesIO()
+            fig.savefig(buffer, dpi=dpi, format="png")
+            image = Image.open(buffer).convert("RGB")
+            image.quantize(colors=256, method=Image.Quantize.MEDIANCUT).save(path, optimize=True)
+        else:
+            metadata = {"CreationDate": None} if path.suffix == ".pdf" else {}
+            fig.savefig(path, dpi=dpi, metadata=metadata)
     plt.close(fig)
     return paths
 
