@@ -19,10 +19,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from torchrl.envs.utils import step_mdp
 
 from torchrl_actionspaces.analysis import CONTROLLER_LABELS
-from torchrl_actionspaces.evaluate import evaluation_env
+from torchrl_actionspaces.evaluate import evaluation_env, run_episodes
 from torchrl_actionspaces.policy import LoadedPolicy, load_policies
 from torchrl_actionspaces.sweep import CONTROLLER_ORDER
 
@@ -34,15 +33,8 @@ def final_errors(agent: LoadedPolicy, episodes: int, deterministic: bool) -> dic
     """Score, dp (m, (episodes, 3)) and |dtheta| (rad) at the end of `episodes` episodes."""
     torch.manual_seed(0)  # the policy's draws (evaluation seed 0), as evaluate_policy
     env = evaluation_env(agent.cfg, agent.algorithm, episodes, 0)
-    td = env.reset()
-    finished = torch.zeros(episodes, dtype=torch.bool)
-    while not finished.all():
-        td.set("action", agent.policy(td.get("observation"), deterministic))
-        td = env.step(td)
-        finished |= td.get(("next", "done")).reshape(-1)
-        td = step_mdp(td)
+    score = np.array(run_episodes(env, agent.policy, deterministic=deterministic).scores)
     dp, dtheta = env.base_env.block_error()  # finished worlds hold their last state
-    score = td.get("metric").reshape(-1).numpy()
     env.close()
     return {"score": score, "dp": dp, "dtheta": np.linalg.norm(dtheta, axis=1)}
 

@@ -20,8 +20,6 @@ import os
 import subprocess
 from pathlib import Path
 
-import numpy as np
-
 from torchrl_actionspaces import analysis, profiles, sweep
 
 RESULTS = Path(__file__).resolve().parent
@@ -52,18 +50,12 @@ def compact_new_episodes() -> None:
             episodes, text = None, ""
         if episodes is None or len(text.splitlines()) != episodes + 1:
             print(f"{path}: not completely published yet, left as it is")
-        elif not already_compact(text):
-            try:
+            continue
+        try:  # compacted by an earlier run of this script: compacting changes nothing
+            if sweep.compact_episodes(text) != text:
                 sweep.write_episodes_gz(text, path)
-            except (OSError, ValueError) as error:  # the others are still compacted
-                print(f"{path}: not compacted ({error}), left as it is")
-
-
-def already_compact(text: str) -> bool:
-    """Whether every score and return of an episodes.csv text is written as the
-    shortest decimal of its float32 (an earlier run of this script compacted it)."""
-    values = [field for line in text.splitlines()[1:] for field in line.split(",")[1:]]
-    return all(str(np.float32(value)) == value for value in values)
+        except (OSError, ValueError) as error:  # the others are still compacted
+            print(f"{path}: not compacted ({error}), left as it is")
 
 
 def main() -> None:
