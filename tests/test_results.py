@@ -89,7 +89,7 @@ def test_every_run_is_accounted_for():
     assert len(committed) + len(missing) == 120
     assert all(note.startswith("missing: ") for note in table.notes), table.notes
     files = [path for path in STUDY.rglob("*") if path.is_file()]
-    small = {".yaml", ".json", ".gz", ".csv", ".md", ".tex", ".png", ".pdf"}
+    small = {".yaml", ".json", ".gz", ".npz", ".csv", ".md", ".tex", ".png", ".pdf"}
     videos = [path for path in files if path.suffix in (".gif", ".mp4")]
     assert {path.suffix for path in files} - {".gif", ".mp4"} <= small
     # the policies' pictures (docs/make_images.py --study): short clips, under 1 MB each

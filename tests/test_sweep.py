@@ -2,7 +2,6 @@
 with real tiny recipe runs."""
 
 import dataclasses
-import gzip
 import json
 import os
 import signal
@@ -13,8 +12,8 @@ import numpy as np
 import pytest
 import submitit
 
-from torchrl_actionspaces import sweep
-from torchrl_actionspaces.analysis import find_runs, make_table, read_episodes, table_markdown
+from torchrl_actionspaces import episodes, sweep
+from torchrl_actionspaces.analysis import find_runs, make_table, table_markdown
 from torchrl_actionspaces.config import parse_seeds
 
 TINY = ["num_envs=2", "frames_per_batch=256", "logger.backend=none"]
@@ -275,8 +274,8 @@ def test_a_regrouping_process_is_followed_by_one_for_the_rest_and_seeds_publish(
     """With exit_on_agent_stop a process exits once a seed stops at the criterion; the
     local launcher then starts one process for the seeds left (resuming them), until none
     is left: 3 seeds, 3 processes of 3, 2 and 1 seeds. Each seed that completes is
-    published without its checkpoints, episodes.csv compacted and gzipped losslessly
-    (these values' short forms are their own text); a second sweep
+    published without its checkpoints, episodes.csv as the same columns in episodes.npz;
+    a second sweep
     over an empty root with the published tree launches nothing."""
     recipes = tmp_path / "recipes"
     recipes.mkdir()
@@ -301,9 +300,11 @@ def test_a_regrouping_process_is_followed_by_one_for_the_rest_and_seeds_publish(
     for seed in range(3):
         target = published / "ppo" / "hammer" / "torque" / f"seed{seed}"
         files = sorted(str(p.relative_to(target)) for p in target.rglob("*") if p.is_file())
-        assert files == ["config.yaml", "episodes.csv.gz", "fake/scalars/fps.csv", "summary.json"]
-        with gzip.open(target / "episodes.csv.gz", "rt") as f:
-            assert f.read() == (spec.run_dir(seed) / "episodes.csv").read_text()
+        assert files == ["config.yaml", "episodes.npz", "fake/scalars/fps.csv", "summary.json"]
+        own = episodes.parse_csv((spec.run_dir(seed) / "episodes.csv").read_text())
+        with np.load(target / "episodes.npz") as published_columns:
+            assert sorted(published_columns) == sorted(own)
+            assert all(np.array_equal(published_columns[k], own[k]) for k in own)
     again = dataclasses.replace(spec, root=tmp_path / "elsewhere", published=published)
     assert again.state() == "complete"
     assert (
@@ -332,7 +333,7 @@ def test_a_regrouping_process_is_followed_by_one_for_the_rest_and_seeds_publish(
 
 
 def test_published_runs_give_the_same_table_as_the_run_directories(tmp_path):
-    """A real tiny cell run, then published: the analysis reads the gzipped episodes and
+    """A real tiny cell run, then published: the analysis reads the published episodes.npz and
     makes the same table and the same curves' data from either tree."""
     published = tmp_path / "published"
     specs = specs_for(tmp_path / "root", [0, 1], 512, "criterion=0.0", "window=4")
@@ -345,40 +346,3 @@ def test_published_runs_give_the_same_table_as_the_run_directories(tmp_path):
         assert np.array_equal(a.scores, b.scores) and np.array_equal(a.end_steps, b.end_steps)
     assert table_markdown(make_table(from_root)) == table_markdown(make_table(from_published))
     assert not list(published.rglob("*.pt"))
-
-
-def test_published_episodes_are_compact_and_read_back_exactly(tmp_path):
-    """Scores and returns are float32 values: a published episodes.csv.gz writes each
-    as the shortest decimal of its float32 (0.1f: 0.1, not 0.10000000149011612), and
-    reading it gives the same float64 numbers as the run's own episodes.csv. A value that
-    is not a float32 number is refused rather than rounded, leaving the file as it was."""
-    values = np.float32([0.1, 1 / 3, -2.5e-7, 0.8]).astype(np.float64)
-    text = "end_step,score,return\n" + "".join(
-        f"{10 * (i + 1)},{v!r},{-v!r}\n" for i, v in enumerate(values.tolist())
-    )
-    assert "0.10000000149011612" in text
-    compact = sweep.compact_episodes(text)
-    assert compact.splitlines()[1] == "10,0.1,-0.1"
-    assert len(compact) < 0.7 * len(text)
-    run = tmp_path / "run"
-    run.mkdir()
-    (run / "episodes.csv").write_text(text)
-    sweep.write_episodes_gz(text, tmp_path / "episodes.csv.gz")
-    assert gzip.decompress((tmp_path / "episodes.csv.gz").read_bytes()).decode() == compact
-    own, published = read_episodes(run / "episodes.csv"), read_episodes(tmp_path / "episodes.csv")
-    for a, b in zip(own, published, strict=True):
-        assert np.array_equal(a, b)
-    assert np.array_equal(published[1], values)
-    assert sweep.compact_episodes(compact) == compact  # compacting again changes nothing
-    # a non-finite score (never written by the env, but readable) keeps its own text
-    assert sweep.compact_episodes("end_step,score,return\n10,nan,0.0\n").endswith("10,nan,0.0\n")
-    not_float32 = "end_step,score,return\n10,0.123456789012345,0.0\n"  # 15 digits, float64
-    with pytest.raises(ValueError, match="not a float32"):
-        sweep.compact_episodes(not_float32)
-    with pytest.raises(ValueError, match="row 2 has not 3 fields"):
-        sweep.compact_episodes("end_step,score,return\n10,0.5,0.0\n20,0.5\n")
-    before = (tmp_path / "episodes.csv.gz").read_bytes()
-    with pytest.raises(ValueError, match="not a float32"):  # the published file is kept
-        sweep.write_episodes_gz(not_float32, tmp_path / "episodes.csv.gz")
-    assert (tmp_path / "episodes.csv.gz").read_bytes() == before
-    assert [p.name for p in tmp_path.iterdir() if p.is_file()] == ["episodes.csv.gz"]

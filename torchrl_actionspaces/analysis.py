@@ -2,9 +2,9 @@
 
     python -m torchrl_actionspaces.analysis runs/study --out runs/study/analysis
 
-Finds run directories (summary.json and/or episodes.csv[.gz]) anywhere under the given paths
-and writes `table.md` and `table.tex` (rows algorithm x task, columns the paper's four
-controllers, then OSC and variable impedance if found or asked for; millions of
+Finds run directories (summary.json and/or the episodes: `episodes.NAMES`) anywhere under
+the given paths and writes `table.md` and `table.tex` (rows algorithm x task, columns
+the paper's four controllers, then OSC and variable impedance if found or asked for; millions of
 environment steps to criterion: median over seeds, a 95% bootstrap interval of the
 median, the number of seeds) and `curves.png` / `curves.pdf`
 (rolling task score against environment steps; median over seeds with an interquartile
@@ -17,7 +17,6 @@ incomplete are listed, not dropped.
 from __future__ import annotations
 
 import argparse
-import gzip
 import io
 import itertools
 import json
@@ -33,6 +32,7 @@ from PIL import Image
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from torchrl_actionspaces import episodes  # noqa: E402
 from torchrl_actionspaces.cli import run_cli  # noqa: E402
 from torchrl_actionspaces.config import parse_seeds  # noqa: E402
 from torchrl_actionspaces.defaults import ALGORITHMS  # noqa: E402
@@ -101,27 +101,9 @@ class RunResult:
         return self.end_steps[self.window - 1 :], rolling
 
 
-def read_episodes(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """end_step and score columns of an episodes.csv, or of its gzipped copy
-    episodes.csv.gz (a published run); empty arrays when there is neither. Scores are
-    float32 values (the env's metric), read as float32 and then widened, so a float64
-    repr and the short float32 one of a published copy give the same number."""
-    packed = path.with_name(path.name + ".gz")
-    if not path.exists() and not packed.exists():
-        return np.empty(0, dtype=np.int64), np.empty(0)
-    with open(path) if path.exists() else gzip.open(packed, "rt") as f:
-        header = f.readline().strip().split(",")
-        rows = [line.split(",") for line in f if line.strip()]
-    step, score = header.index("end_step"), header.index("score")
-    return (
-        np.array([int(row[step]) for row in rows], dtype=np.int64),
-        np.array([row[score] for row in rows], dtype=np.float32).astype(np.float64),
-    )
-
-
 def load_run(run_dir: Path) -> RunResult:
-    """A run from its summary.json, or (still running or killed) config.yaml + episodes.csv."""
-    end_steps, scores = read_episodes(run_dir / "episodes.csv")
+    """A run from its summary.json, or (still running or killed) config.yaml + its episodes."""
+    end_steps, scores = episodes.read_episodes(run_dir)
     summary_path = run_dir / "summary.json"
     if summary_path.exists():
         info = json.loads(summary_path.read_text())
@@ -176,7 +158,7 @@ def find_runs(paths: list[Path]) -> tuple[list[RunResult], list[str]]:
     for path in paths:
         if not path.exists():
             raise MissingInputError(f"{path} does not exist")
-        for name in ("summary.json", "episodes.csv", "episodes.csv.gz"):  # path included
+        for name in ("summary.json", *episodes.NAMES):  # path included
             dirs.update(p.parent.resolve() for p in path.rglob(name))
     runs, unreadable = [], []
     for run_dir in sorted(dirs):

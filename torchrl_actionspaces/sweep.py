@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import gzip
 import json
 import os
 import shlex
@@ -36,16 +35,15 @@ import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import submitit
 
+from torchrl_actionspaces import episodes
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.config import load_config, parse_seeds, parse_value
 from torchrl_actionspaces.defaults import ALGORITHMS
@@ -201,8 +199,8 @@ class RunSpec:
 # --- publishing ----------------------------------------------------------------------------
 def publish_seed(spec: RunSpec, seed: int, dest: Path) -> Path | None:
     """Copy a complete seed's small files into `dest` (same layout as the root): its
-    config.yaml, summary.json, CSV logs and episodes.csv, compacted and gzipped
-    (`write_episodes_gz`: episodes.csv.gz); no checkpoints, no replay buffer.
+    config.yaml, summary.json, CSV logs and episodes.csv, as episodes.npz
+    (`episodes.write_npz`); no checkpoints, no replay buffer.
     Returns the published directory, or None when the seed is not complete."""
     source = spec.run_dir(seed)
     if seed_state(source, spec.total_frames) != "complete":  # not run here, or not done
@@ -215,52 +213,8 @@ def publish_seed(spec: RunSpec, seed: int, dest: Path) -> Path | None:
         shutil.copy2(source / name, target / name)
     for scalars in source.glob("*/scalars"):  # the CSV logger's <exp_name>/scalars/*.csv
         shutil.copytree(scalars, target / scalars.relative_to(source))
-    write_episodes_gz((source / "episodes.csv").read_text(), target / "episodes.csv.gz")
+    episodes.write_npz((source / "episodes.csv").read_text(), target / episodes.PUBLISHED)
     return target
-
-
-def compact_episodes(text: str) -> str:
-    """episodes.csv text with each score and return written as the shortest decimal of
-    its float32 value (they are float32 values: a float64 repr spends 17 digits on
-    them), about 40% smaller. Lossless and idempotent: a value whose short form does not
-    parse back (as `analysis.read_episodes` does, float32) to the same number keeps its
-    own text, one already short stays; a value that is neither a float32 number's exact
-    decimal nor its shortest one, or a row without 3 fields, raises ValueError."""
-    header, *lines = text.splitlines()
-    if not lines:
-        return text
-    rows = [line.split(",") for line in lines]
-    ragged = [i for i, row in enumerate(rows) if len(row) != 3]
-    if ragged:
-        raise ValueError(f"episodes.csv row {ragged[0] + 1} has not 3 fields: {lines[ragged[0]]!r}")
-    fields = np.array(rows)  # (rows, 3) strings
-    values = fields[:, 1:]
-    numbers = values.astype(np.float32)
-    short = np.array([[str(v) for v in row] for row in numbers])
-    exact = numbers.astype(np.float64) == values.astype(np.float64)  # a float32's full text
-    if not np.all(exact | (short == values)):
-        raise ValueError("episodes.csv holds a score or return that is not a float32 value")
-    fields[:, 1:] = np.where(short.astype(np.float32) == numbers, short, values)
-    return "\n".join([header, *(",".join(row) for row in fields)]) + "\n"
-
-
-def write_episodes_gz(text: str, path: Path) -> None:
-    """`compact_episodes(text)` gzipped to `path`, without a timestamp (the same bytes
-    for the same run). Atomic: a reader sees the old file or the new one (each writer
-    its own temporary file, synced before it replaces `path`), and a text that cannot
-    be compacted raises before `path` is touched."""
-    data = gzip.compress(compact_episodes(text).encode(), mtime=0)
-    with tempfile.NamedTemporaryFile(
-        dir=path.parent, prefix=path.name + ".", suffix=".tmp", delete=False
-    ) as tmp:
-        tmp.write(data)
-        tmp.flush()
-        os.fsync(tmp.fileno())
-    try:
-        os.replace(tmp.name, path)
-    finally:
-        if os.path.exists(tmp.name):
-            os.unlink(tmp.name)
 
 
 # --- planning ----------------------------------------------------------------------------
@@ -566,7 +520,7 @@ def main(argv: list[str] | None = None) -> int:
         type=Path,
         metavar="DIR",
         help="copy each seed that completes into DIR (no checkpoints; episodes.csv "
-        "gzipped), and count seeds complete there as complete",
+        "as episodes.npz), and count seeds complete there as complete",
     )
     parser.add_argument("--dry-run", action="store_true", help="only print the plan")
     parser.add_argument(

@@ -2,8 +2,8 @@
 
     python docs/results/update_page.py
 
-Compacts the episodes of newly published seeds (episodes.csv.gz files git does not
-track yet; `sweep.write_episodes_gz`, lossless: committed ones stay as they are), runs
+Turns the episodes of newly published seeds into episodes.npz (the study's frozen sweep
+publishes episodes.csv.gz; `episodes.write_npz`, lossless: committed ones stay), runs
 the analysis over the committed runs (docs/results/study) into
 docs/results/study/analysis, writes the profile's settings (study/settings.md), and
 replaces what is between `<!-- name -->` and `<!-- /name -->` of docs/results/README.md with
@@ -20,7 +20,7 @@ import os
 import subprocess
 from pathlib import Path
 
-from torchrl_actionspaces import analysis, profiles, sweep
+from torchrl_actionspaces import analysis, episodes, profiles
 
 RESULTS = Path(__file__).resolve().parent
 STUDY = RESULTS / "study"
@@ -30,37 +30,38 @@ EXPECTED = ["--algorithms", ",".join(ALGORITHMS), "--tasks", ",".join(TASKS)]
 EXPECTED += ["--controllers", ",".join(CONTROLLERS), "--seeds", "0-4"]
 
 
-def compact_new_episodes() -> None:
-    """Rewrite each untracked episodes.csv.gz under the study compactly (the study's
-    frozen sweep publishes the full float64 text), once it holds every episode its
-    summary.json counts (the sweep publishes while this runs)."""
-    untracked = subprocess.run(
-        ["git", "ls-files", "--others", "--exclude-standard", "--", str(STUDY)],
+def pack_new_episodes() -> None:
+    """Rewrite each episodes.csv.gz under the study that is not committed as it is
+    (untracked, or republished by the sweep's second pass) as episodes.npz, once it
+    holds every episode its summary.json counts (the sweep publishes while this runs)."""
+    changed = subprocess.run(
+        ["git", "ls-files", "--others", "--modified", "--exclude-standard", "--", str(STUDY)],
         capture_output=True, text=True, check=True,
     ).stdout.split()  # fmt: skip
-    for name in untracked:
+    for name in sorted(set(changed)):
         path = Path(name)
-        if path.name != "episodes.csv.gz":
+        if path.name != episodes.PUBLISHED_BEFORE or not path.exists():
             continue
         summary = path.with_name("summary.json")
         try:  # the sweep may be writing it right now: leave it for the next run
             text = gzip.decompress(path.read_bytes()).decode()
-            episodes = json.loads(summary.read_text())["episodes"]
+            count = json.loads(summary.read_text())["episodes"]
         except (OSError, EOFError, ValueError, KeyError):
-            episodes, text = None, ""
-        if episodes is None or len(text.splitlines()) != episodes + 1:
+            count, text = None, ""
+        if count is None or len(text.splitlines()) != count + 1:
             print(f"{path}: not completely published yet, left as it is")
             continue
-        try:  # compacted by an earlier run of this script: compacting changes nothing
-            if sweep.compact_episodes(text) != text:
-                sweep.write_episodes_gz(text, path)
-        except (OSError, ValueError) as error:  # the others are still compacted
-            print(f"{path}: not compacted ({error}), left as it is")
+        try:
+            episodes.write_npz(text, path.with_name(episodes.PUBLISHED))
+        except (OSError, ValueError) as error:  # the others are still packed
+            print(f"{path}: not packed ({error}), left as it is")
+            continue
+        path.unlink()
 
 
 def main() -> None:
     os.chdir(RESULTS.parents[1])  # the repository: the tables' notes name paths from it
-    compact_new_episodes()
+    pack_new_episodes()
     out = STUDY / "analysis"
     analysis.main(["docs/results/study", "--out", "docs/results/study/analysis", *EXPECTED])
     settings = profiles.profile_markdown("released", ALGORITHMS, TASKS, CONTROLLERS)

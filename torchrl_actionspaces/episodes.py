@@ -1,0 +1,104 @@
+"""A run's per-episode log, as the recipe writes it and as it is published.
+
+A recipe writes `episodes.csv`: one row per finished episode, `end_step` (environment
+steps of its agent when it ended), `score` (the task metric) and `return`. The scores
+and returns are float32 values (the env's), written as float64 decimals.
+
+A published run (`sweep.publish_seed`) holds `episodes.npz` instead: the same three
+columns as arrays (int64, float32, float32), each LZMA-compressed, about half the bytes
+of the gzipped CSV that runs published before 2026-12-17 hold (`episodes.csv.gz`, still
+read here). Any numpy reads it:
+
+    columns = np.load("episodes.npz")  # columns["end_step"], ["score"], ["return"]
+"""
+
+from __future__ import annotations
+
+import gzip
+import io
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+COLUMNS = ("end_step", "score", "return")
+PUBLISHED = "episodes.npz"
+PUBLISHED_BEFORE = "episodes.csv.gz"  # runs published before 2026-12-17
+NAMES = ("episodes.csv", PUBLISHED, PUBLISHED_BEFORE)  # the files that hold a run's episodes
+
+
+def parse_csv(text: str) -> dict[str, np.ndarray]:
+    """The columns of an episodes.csv text. Lossless: a score or return must be a float32
+    value, written as its exact decimal (a float64 repr) or its shortest one; anything
+    else, or a row without 3 fields, raises ValueError rather than being rounded."""
+    header, *lines = text.splitlines()
+    if header.split(",") != list(COLUMNS):
+        raise ValueError(f"episodes.csv header is {header!r}, not {','.join(COLUMNS)!r}")
+    rows = [line.split(",") for line in lines if line]
+    ragged = [i for i, row in enumerate(rows) if len(row) != 3]
+    if ragged:
+        raise ValueError(f"episodes.csv row {ragged[0] + 1} has not 3 fields: {lines[ragged[0]]!r}")
+    fields = np.array(rows, dtype=str).reshape(len(rows), 3)
+    values = fields[:, 1:]
+    numbers = values.astype(np.float32)
+    exact = numbers.astype(np.float64) == values.astype(np.float64)
+    short = np.array([[str(v) for v in row] for row in numbers], dtype=str).reshape(values.shape)
+    if not np.all(exact | (short == values)):
+        raise ValueError("episodes.csv holds a score or return that is not a float32 value")
+    return {
+        "end_step": fields[:, 0].astype(np.int64),
+        "score": numbers[:, 0].copy(),
+        "return": numbers[:, 1].copy(),
+    }
+
+
+def write_npz(text: str, path: Path) -> None:
+    """An episodes.csv text as `episodes.npz` at `path` (`parse_csv`'s columns, each a
+    .npy member, LZMA-compressed). Deterministic (the same bytes for the same run: no
+    timestamps) and atomic (a reader sees the old file or the new one; a text that does
+    not parse raises before `path` is touched)."""
+    columns = parse_csv(text)
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as archive:
+        for name, array in columns.items():
+            member = io.BytesIO()
+            np.lib.format.write_array(member, array)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            archive.writestr(info, member.getvalue(), compress_type=zipfile.ZIP_LZMA)
+    with tempfile.NamedTemporaryFile(
+        dir=path.parent, prefix=path.name + ".", suffix=".tmp", delete=False
+    ) as tmp:
+        tmp.write(buffer.getvalue())
+        tmp.flush()
+        os.fsync(tmp.fileno())
+    try:
+        os.replace(tmp.name, path)
+    finally:
+        if os.path.exists(tmp.name):
+            os.unlink(tmp.name)
+
+
+def read_episodes(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(end_step, score) of a run directory: from its episodes.csv, or its published
+    episodes.npz or episodes.csv.gz; empty arrays when there is none. Scores are read as
+    float32 and then widened, so every format gives the same float64 numbers. A directory
+    with more than one of them is ambiguous and raises ValueError."""
+    present = [name for name in NAMES if (run_dir / name).exists()]
+    if len(present) > 1:
+        raise ValueError(f"{run_dir} holds {' and '.join(present)}: which is the run's?")
+    if not present:
+        return np.empty(0, dtype=np.int64), np.empty(0)
+    path = run_dir / present[0]
+    if path.name == PUBLISHED:
+        with np.load(path) as columns:
+            end_step, score = columns["end_step"], columns["score"]
+    else:
+        with open(path) if path.suffix == ".csv" else gzip.open(path, "rt") as f:
+            header = f.readline().strip().split(",")
+            rows = [line.split(",") for line in f if line.strip()]
+        step, column = header.index("end_step"), header.index("score")
+        end_step = np.array([int(row[step]) for row in rows], dtype=np.int64)
+        score = np.array([row[column] for row in rows], dtype=np.float32)
+    return end_step.astype(np.int64), score.astype(np.float32).astype(np.float64)
