@@ -21,9 +21,9 @@ def csv_text(values: np.ndarray = VALUES) -> str:
 
 
 def test_published_npz_reads_back_exactly_and_is_deterministic(tmp_path):
-    """The published columns are the run's float32 values bit for bit (0.1f, not 0.1),
-    a NaN included, and read_episodes gives the run's own float64 numbers from either;
-    writing again gives the same bytes (no timestamps in the archive)."""
+    """The published end_step and score are the run's values bit for bit (0.1f, not
+    0.1), a NaN included, and read_episodes gives the run's own float64 numbers from
+    either; writing again gives the same bytes (no timestamps in the archive)."""
     text = csv_text()
     assert "0.10000000149011612" in text
     run, published = tmp_path / "run", tmp_path / "published"
@@ -31,10 +31,9 @@ def test_published_npz_reads_back_exactly_and_is_deterministic(tmp_path):
     (run / "episodes.csv").write_text(text)
     episodes.write_npz(text, published / "episodes.npz")
     with np.load(published / "episodes.npz") as columns:
-        assert sorted(columns) == ["end_step", "return", "score"]
+        assert sorted(columns) == ["end_step", "score"]
         assert columns["score"].dtype == np.float32 and columns["end_step"].dtype == np.int64
         assert np.array_equal(columns["score"], VALUES.astype(np.float32), equal_nan=True)
-        assert np.array_equal(columns["return"], -VALUES.astype(np.float32), equal_nan=True)
     for own, copy in zip(read_episodes(run), read_episodes(published), strict=True):
         assert np.array_equal(own, copy, equal_nan=True)
     assert np.array_equal(read_episodes(published)[1], VALUES, equal_nan=True)
@@ -45,8 +44,8 @@ def test_published_npz_reads_back_exactly_and_is_deterministic(tmp_path):
 
 
 def test_npz_is_smaller_than_the_gzipped_csv_it_replaces(tmp_path):
-    """The reason for the format: a PPO run's 30k episodes of noisy returns take under
-    60% of the bytes of the shortest-decimal CSV gzipped at level 9."""
+    """The reason for the format: a PPO run's 30k episodes of noisy scores take under
+    40% of the bytes of the shortest-decimal CSV (with returns) gzipped at level 9."""
     rng = np.random.default_rng(0)
     n = 30_000
     steps = np.repeat(np.arange(1, n // 16 + 1) * 480, 16)[:n]
@@ -57,7 +56,7 @@ def test_npz_is_smaller_than_the_gzipped_csv_it_replaces(tmp_path):
     )
     episodes.write_npz(text, tmp_path / "episodes.npz")
     gz = gzip.compress(text.encode(), compresslevel=9)
-    assert (tmp_path / "episodes.npz").stat().st_size < 0.6 * len(gz)
+    assert (tmp_path / "episodes.npz").stat().st_size < 0.4 * len(gz)
 
 
 def test_runs_published_before_the_npz_format_still_read(tmp_path):

@@ -2,6 +2,7 @@
 with real tiny recipe runs."""
 
 import dataclasses
+import gzip
 import json
 import os
 import signal
@@ -274,7 +275,7 @@ def test_a_regrouping_process_is_followed_by_one_for_the_rest_and_seeds_publish(
     """With exit_on_agent_stop a process exits once a seed stops at the criterion; the
     local launcher then starts one process for the seeds left (resuming them), until none
     is left: 3 seeds, 3 processes of 3, 2 and 1 seeds. Each seed that completes is
-    published without its checkpoints, episodes.csv as the same columns in episodes.npz;
+    published without its checkpoints, episodes.csv's end_step and score in episodes.npz;
     a second sweep
     over an empty root with the published tree launches nothing."""
     recipes = tmp_path / "recipes"
@@ -303,8 +304,8 @@ def test_a_regrouping_process_is_followed_by_one_for_the_rest_and_seeds_publish(
         assert files == ["config.yaml", "episodes.npz", "fake/scalars/fps.csv", "summary.json"]
         own = episodes.parse_csv((spec.run_dir(seed) / "episodes.csv").read_text())
         with np.load(target / "episodes.npz") as published_columns:
-            assert sorted(published_columns) == sorted(own)
-            assert all(np.array_equal(published_columns[k], own[k]) for k in own)
+            assert sorted(published_columns) == ["end_step", "score"]
+            assert all(np.array_equal(published_columns[k], own[k]) for k in published_columns)
     again = dataclasses.replace(spec, root=tmp_path / "elsewhere", published=published)
     assert again.state() == "complete"
     assert (
@@ -346,3 +347,41 @@ def test_published_runs_give_the_same_table_as_the_run_directories(tmp_path):
         assert np.array_equal(a.scores, b.scores) and np.array_equal(a.end_steps, b.end_steps)
     assert table_markdown(make_table(from_root)) == table_markdown(make_table(from_published))
     assert not list(published.rglob("*.pt"))
+
+
+def test_published_logs_keep_one_row_per_bin_and_every_sparse_row():
+    """A per-episode log (SAC: a row every 31 steps) keeps the last row of each
+    2,000-step bin, as written; PPO's per-update rows (every 2,048 steps) stay whole; a
+    resumed run's repeated steps keep their order."""
+    per_episode = "".join(f"{31 * k},{k / 10}\n" for k in range(1, 200))  # to step 6169
+    thinned = sweep.thin_log(per_episode).splitlines()
+    assert thinned == ["1984,6.4", "3999,12.9", "5983,19.3", "6169,19.9"]
+    assert set(thinned) <= set(per_episode.splitlines())
+    per_update = "".join(f"{2048 * k},{k}\n" for k in range(1, 50))
+    assert sweep.thin_log(per_update) == per_update
+    resumed = "1000,a\n1900,b\n2100,c\n1500,d\n1999,e\n2500,f\n"
+    assert sweep.thin_log(resumed) == "1900,b\n2100,c\n1999,e\n2500,f\n"
+    assert sweep.thin_log("") == ""
+
+
+def test_a_seed_published_by_the_earlier_sweep_is_packed_in_place(tmp_path):
+    """A published directory with episodes.csv.gz and whole logs (the study's frozen
+    sweep writes them) becomes episodes.npz and thinned logs, reading the same
+    episodes; packing it again changes nothing."""
+    rows = [(31 * k, float(np.float32(k / 7)), -1.5) for k in range(1, 101)]
+    text = "end_step,score,return\n" + "".join(f"{s},{c!r},{r}\n" for s, c, r in rows)
+    seed_dir = tmp_path / "seed0"
+    (seed_dir / "run" / "scalars").mkdir(parents=True)
+    (seed_dir / "episodes.csv.gz").write_bytes(gzip.compress(text.encode()))
+    log = "".join(f"{s},{c}\n" for s, c, _ in rows)
+    (seed_dir / "run" / "scalars" / "episode_score.csv").write_text(log)
+    before = episodes.read_episodes(seed_dir)
+    sweep.pack_published(seed_dir)
+    assert sorted(p.name for p in seed_dir.iterdir()) == ["episodes.npz", "run"]
+    after = episodes.read_episodes(seed_dir)
+    assert all(np.array_equal(a, b) for a, b in zip(before, after, strict=True))
+    packed = (seed_dir / "run" / "scalars" / "episode_score.csv").read_text()
+    assert packed == sweep.thin_log(log) and len(packed.splitlines()) == 2
+    files = {p: p.read_bytes() for p in seed_dir.rglob("*") if p.is_file()}
+    sweep.pack_published(seed_dir)
+    assert files == {p: p.read_bytes() for p in seed_dir.rglob("*") if p.is_file()}

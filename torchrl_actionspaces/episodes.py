@@ -4,12 +4,15 @@ A recipe writes `episodes.csv`: one row per finished episode, `end_step` (enviro
 steps of its agent when it ended), `score` (the task metric) and `return`. The scores
 and returns are float32 values (the env's), written as float64 decimals.
 
-A published run (`sweep.publish_seed`) holds `episodes.npz` instead: the same three
-columns as arrays (int64, float32, float32), each LZMA-compressed, about half the bytes
-of the gzipped CSV that runs published before 2026-12-17 hold (`episodes.csv.gz`, still
-read here). Any numpy reads it:
+A published run (`sweep.publish_seed`) holds `episodes.npz` instead: what the analysis
+measures, `end_step` and `score` per episode, as arrays (int64, float32), losslessly,
+each LZMA-compressed. The return stays in the run directory under the sweep's root (the
+published CSV log `episode_reward.csv` has its curve): it is most of the bytes (a score
+of 0 or 1 compresses to almost nothing, a return never does) and no result reads it.
+Runs published before 2026-12-17 hold `episodes.csv.gz` (all three columns, gzipped CSV),
+still read here. Any numpy reads the published file:
 
-    columns = np.load("episodes.npz")  # columns["end_step"], ["score"], ["return"]
+    columns = np.load("episodes.npz")  # columns["end_step"], columns["score"]
 """
 
 from __future__ import annotations
@@ -23,7 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-COLUMNS = ("end_step", "score", "return")
+COLUMNS = ("end_step", "score", "return")  # of episodes.csv
+PUBLISHED_COLUMNS = ("end_step", "score")
 PUBLISHED = "episodes.npz"
 PUBLISHED_BEFORE = "episodes.csv.gz"  # runs published before 2026-12-17
 NAMES = ("episodes.csv", PUBLISHED, PUBLISHED_BEFORE)  # the files that hold a run's episodes
@@ -55,14 +59,15 @@ def parse_csv(text: str) -> dict[str, np.ndarray]:
 
 
 def write_npz(text: str, path: Path) -> None:
-    """An episodes.csv text as `episodes.npz` at `path` (`parse_csv`'s columns, each a
-    .npy member, LZMA-compressed). Deterministic (the same bytes for the same run: no
+    """An episodes.csv text as `episodes.npz` at `path` (`parse_csv`'s end_step and
+    score, each a .npy member, LZMA-compressed). Deterministic (the same bytes for the same run: no
     timestamps) and atomic (a reader sees the old file or the new one; a text that does
     not parse raises before `path` is touched)."""
     columns = parse_csv(text)
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w") as archive:
-        for name, array in columns.items():
+        for name in PUBLISHED_COLUMNS:
+            array = columns[name]
             member = io.BytesIO()
             np.lib.format.write_array(member, array)
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import gzip
 import json
 import os
 import shlex
@@ -197,11 +198,14 @@ class RunSpec:
 
 
 # --- publishing ----------------------------------------------------------------------------
+LOG_BIN_STEPS = 2000  # a published CSV log keeps one row per this many steps
+
+
 def publish_seed(spec: RunSpec, seed: int, dest: Path) -> Path | None:
     """Copy a complete seed's small files into `dest` (same layout as the root): its
-    config.yaml, summary.json, CSV logs and episodes.csv, as episodes.npz
-    (`episodes.write_npz`); no checkpoints, no replay buffer.
-    Returns the published directory, or None when the seed is not complete."""
+    config.yaml, summary.json, CSV logs and episodes.csv, then `pack_published` them;
+    no checkpoints, no replay buffer. Returns the published directory, or None when the
+    seed is not complete."""
     source = spec.run_dir(seed)
     if seed_state(source, spec.total_frames) != "complete":  # not run here, or not done
         return None
@@ -209,12 +213,43 @@ def publish_seed(spec: RunSpec, seed: int, dest: Path) -> Path | None:
     if target.exists():
         shutil.rmtree(target)
     target.mkdir(parents=True)
-    for name in ("config.yaml", "summary.json"):
+    for name in ("config.yaml", "summary.json", "episodes.csv"):
         shutil.copy2(source / name, target / name)
     for scalars in source.glob("*/scalars"):  # the CSV logger's <exp_name>/scalars/*.csv
         shutil.copytree(scalars, target / scalars.relative_to(source))
-    episodes.write_npz((source / "episodes.csv").read_text(), target / episodes.PUBLISHED)
+    pack_published(target)
     return target
+
+
+def pack_published(seed_dir: Path) -> None:
+    """Make a published seed directory small, in place: its episodes.csv (or the
+    episodes.csv.gz an earlier sweep published) becomes episodes.npz
+    (`episodes.write_npz`: end_step and score), and each CSV log keeps one row per
+    `LOG_BIN_STEPS` steps (`thin_log`). The episodes file is replaced last, so a
+    directory that still holds the CSV has not been packed completely."""
+    for log in seed_dir.glob("*/scalars/*.csv"):
+        thinned = thin_log(log.read_text())
+        if thinned != log.read_text():
+            log.write_text(thinned)
+    for name in ("episodes.csv", episodes.PUBLISHED_BEFORE):
+        path = seed_dir / name
+        if path.exists():
+            data = path.read_bytes()
+            text = (gzip.decompress(data) if name.endswith(".gz") else data).decode()
+            episodes.write_npz(text, seed_dir / episodes.PUBLISHED)
+            path.unlink()
+
+
+def thin_log(text: str, bin_steps: int = LOG_BIN_STEPS) -> str:
+    """A CSV log (`step,value` rows, no header) keeping, of each run of consecutive rows
+    in the same `bin_steps`-step bin (step // bin_steps), its last row, as written. A log
+    with a row per episode (SAC: every 20-31 steps) keeps a row per `bin_steps` steps;
+    one logged every `bin_steps` steps or less often (PPO's per-update rows) is kept
+    whole. A resumed run's rows stay in their order."""
+    lines = text.splitlines()
+    bins = [int(line.split(",", 1)[0]) // bin_steps for line in lines]
+    kept = [line for i, line in enumerate(lines) if i + 1 == len(lines) or bins[i + 1] != bins[i]]
+    return "".join(f"{line}\n" for line in kept)
 
 
 # --- planning ----------------------------------------------------------------------------

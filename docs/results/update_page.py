@@ -2,8 +2,8 @@
 
     python docs/results/update_page.py
 
-Turns the episodes of newly published seeds into episodes.npz (the study's frozen sweep
-publishes episodes.csv.gz; `episodes.write_npz`, lossless: committed ones stay), runs
+Packs newly published seeds (`sweep.pack_published`: episodes.npz, thinned CSV logs; the
+study's frozen sweep publishes episodes.csv.gz and whole logs; committed ones stay), runs
 the analysis over the committed runs (docs/results/study) into
 docs/results/study/analysis, writes the profile's settings (study/settings.md), and
 replaces what is between `<!-- name -->` and `<!-- /name -->` of docs/results/README.md with
@@ -20,7 +20,7 @@ import os
 import subprocess
 from pathlib import Path
 
-from torchrl_actionspaces import analysis, episodes, profiles
+from torchrl_actionspaces import analysis, episodes, profiles, sweep
 
 RESULTS = Path(__file__).resolve().parent
 STUDY = RESULTS / "study"
@@ -30,9 +30,10 @@ EXPECTED = ["--algorithms", ",".join(ALGORITHMS), "--tasks", ",".join(TASKS)]
 EXPECTED += ["--controllers", ",".join(CONTROLLERS), "--seeds", "0-4"]
 
 
-def pack_new_episodes() -> None:
-    """Rewrite each episodes.csv.gz under the study that is not committed as it is
-    (untracked, or republished by the sweep's second pass) as episodes.npz, once it
+def pack_new_seeds() -> None:
+    """`sweep.pack_published` each seed directory under the study whose
+    episodes.csv.gz is not committed as it is (untracked, or republished by the sweep's
+    second pass; the study's frozen sweep publishes the CSV and whole logs), once it
     holds every episode its summary.json counts (the sweep publishes while this runs)."""
     changed = subprocess.run(
         ["git", "ls-files", "--others", "--modified", "--exclude-standard", "--", str(STUDY)],
@@ -42,26 +43,23 @@ def pack_new_episodes() -> None:
         path = Path(name)
         if path.name != episodes.PUBLISHED_BEFORE or not path.exists():
             continue
-        summary = path.with_name("summary.json")
         try:  # the sweep may be writing it right now: leave it for the next run
-            text = gzip.decompress(path.read_bytes()).decode()
-            count = json.loads(summary.read_text())["episodes"]
+            lines = gzip.decompress(path.read_bytes()).decode().count("\n")
+            count = json.loads(path.with_name("summary.json").read_text())["episodes"]
         except (OSError, EOFError, ValueError, KeyError):
-            count, text = None, ""
-        if count is None or len(text.splitlines()) != count + 1:
+            count, lines = None, 0
+        if count is None or lines != count + 1:
             print(f"{path}: not completely published yet, left as it is")
             continue
         try:
-            episodes.write_npz(text, path.with_name(episodes.PUBLISHED))
+            sweep.pack_published(path.parent)
         except (OSError, ValueError) as error:  # the others are still packed
-            print(f"{path}: not packed ({error}), left as it is")
-            continue
-        path.unlink()
+            print(f"{path.parent}: not packed ({error}), left as it is")
 
 
 def main() -> None:
     os.chdir(RESULTS.parents[1])  # the repository: the tables' notes name paths from it
-    pack_new_episodes()
+    pack_new_seeds()
     out = STUDY / "analysis"
     analysis.main(["docs/results/study", "--out", "docs/results/study/analysis", *EXPECTED])
     settings = profiles.profile_markdown("released", ALGORITHMS, TASKS, CONTROLLERS)
