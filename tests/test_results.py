@@ -3,7 +3,10 @@ committed runs, the results page shows that table, and every one of the 120 runs
 accounted for: reached the criterion, used its whole budget, or listed as missing."""
 
 import json
+import subprocess
 from pathlib import Path
+
+import pytest
 
 from torchrl_actionspaces import analysis, profiles
 from torchrl_actionspaces.sweep import STUDY_FIRST_PASS, STUDY_FRAMES
@@ -94,3 +97,16 @@ def test_every_run_is_accounted_for():
     assert {path.suffix for path in files} - {".gif", ".mp4"} <= small
     # the policies' pictures (docs/make_images.py --study): short clips, under 1 MB each
     assert all(p.parent == STUDY / "videos" and p.stat().st_size < 2**20 for p in videos)
+
+
+def test_the_repository_stays_under_50_mb():
+    """Issue 14's limit on the whole history (packed and loose objects, as a clone holds
+    them; a shallow clone holds less); results commits are what grow it."""
+    if not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    counts = subprocess.run(
+        ["git", "-C", str(ROOT), "count-objects", "-v"], capture_output=True, text=True
+    ).stdout
+    kib = dict(line.split(": ") for line in counts.splitlines())
+    size_mb = (int(kib["size"]) + int(kib["size-pack"])) * 1024 / 1e6
+    assert 0 < size_mb < 50, f"{size_mb:.1f} MB"
