@@ -2,8 +2,9 @@
 
     python docs/results/update_page.py
 
-Packs newly published seeds (`sweep.pack_published`: episodes.npz, thinned CSV logs; the
-study's frozen sweep publishes episodes.csv.gz and whole logs; committed ones stay), runs
+Packs newly published seeds of the study and the ablation (`sweep.pack_published`:
+episodes.npz, thinned CSV logs; their frozen sweeps publish episodes.csv.gz and whole logs;
+committed ones stay), runs
 the analysis over the committed runs (docs/results/study) into
 docs/results/study/analysis, writes the profile's settings (study/settings.md), and
 replaces what is between `<!-- name -->` and `<!-- /name -->` of docs/results/README.md with
@@ -24,19 +25,20 @@ from torchrl_actionspaces import analysis, episodes, profiles, sweep
 
 RESULTS = Path(__file__).resolve().parent
 STUDY = RESULTS / "study"
+ABLATION_RUNS = RESULTS / "ablation" / "runs"
 ALGORITHMS, TASKS = ["ppo", "sac"], ["peg_insertion", "hammer", "pushing"]
 CONTROLLERS = ["impedance", "inverse_dynamics", "joint_pd", "torque"]
 EXPECTED = ["--algorithms", ",".join(ALGORITHMS), "--tasks", ",".join(TASKS)]
 EXPECTED += ["--controllers", ",".join(CONTROLLERS), "--seeds", "0-4"]
 
 
-def pack_new_seeds() -> None:
-    """`sweep.pack_published` each seed directory under the study whose
+def pack_new_seeds(tree: Path) -> None:
+    """`sweep.pack_published` each seed directory under `tree` whose
     episodes.csv.gz is not committed as it is (untracked, or republished by the sweep's
     second pass; the study's frozen sweep publishes the CSV and whole logs), once it
     holds every episode its summary.json counts (the sweep publishes while this runs)."""
     changed = subprocess.run(
-        ["git", "ls-files", "--others", "--modified", "--exclude-standard", "--", str(STUDY)],
+        ["git", "ls-files", "--others", "--modified", "--exclude-standard", "--", str(tree)],
         capture_output=True, text=True, check=True,
     ).stdout.split()  # fmt: skip
     for name in sorted(set(changed)):
@@ -59,7 +61,8 @@ def pack_new_seeds() -> None:
 
 def main() -> None:
     os.chdir(RESULTS.parents[1])  # the repository: the tables' notes name paths from it
-    pack_new_seeds()
+    pack_new_seeds(STUDY)
+    pack_new_seeds(ABLATION_RUNS)
     out = STUDY / "analysis"
     analysis.main(["docs/results/study", "--out", "docs/results/study/analysis", *EXPECTED])
     settings = profiles.profile_markdown("released", ALGORITHMS, TASKS, CONTROLLERS)

@@ -6,23 +6,27 @@
 #
 #   ROOT=/work/runs/ablation bash docs/results/ablation/commands.sh
 #
-# Idempotent (the sweep skips complete seeds), so it resumes after an interruption.
+# Idempotent: the sweep skips the seeds complete under ROOT or published under PUBLISH
+# (docs/results/ablation/runs, one directory per row), and publishes each seed that
+# completes, so it resumes after an interruption, even on a machine without ROOT.
 # Settings were fixed before any run, ranked by what the code reading suggests.
 set -euo pipefail
 ROOT=${ROOT:-runs/ablation}
+PUBLISH=${PUBLISH:-docs/results/ablation/runs}
 PY=${PY:-python}
 sweep() { nice -n 5 "$PY" -m torchrl_actionspaces.sweep --jobs 1 --seeds 0,1 "$@" stop_at_criterion=true logger.backend=csv; }
+row() { sweep --root "$ROOT/$1" --publish "$PUBLISH/$1" "${@:2}"; }
 
 # PPO, hammering, 1M steps: the four controllers
-ppo() { sweep --root "$ROOT/$1" --tasks hammer --algorithms ppo --total-frames 1000000 "${@:2}"; }
+ppo() { row "$1" --tasks hammer --algorithms ppo --total-frames 1000000 "${@:2}"; }
 # SAC, hammering, 150k steps: impedance, joint PD, torque
-sac() { sweep --root "$ROOT/$1" --tasks hammer --algorithms sac --total-frames 150000 \
+sac() { row "$1" --tasks hammer --algorithms sac --total-frames 150000 \
     --controllers impedance,joint_pd,torque "${@:2}"; }
 # PPO, peg insertion with impedance, 1M steps: the clearance and the learning rate
-peg() { sweep --root "$ROOT/$1" --tasks peg_insertion --algorithms ppo --controllers impedance \
+peg() { row "$1" --tasks peg_insertion --algorithms ppo --controllers impedance \
     --total-frames 1000000 "${@:2}"; }
 # PPO, pushing with impedance and inverse dynamics, 1M steps
-push() { sweep --root "$ROOT/$1" --tasks pushing --algorithms ppo \
+push() { row "$1" --tasks pushing --algorithms ppo \
     --controllers impedance,inverse_dynamics --total-frames 1000000 "${@:2}"; }
 
 # in order of what the code reading suggests matters most
