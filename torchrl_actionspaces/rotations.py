@@ -95,10 +95,9 @@ def mat_to_rotvec(m: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def log_relative(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+def log_relative(a: np.ndarray, b: np.ndarray, out: np.ndarray, product: np.ndarray) -> None:
     """rotvec(a b^T) of two rotation matrices (3, 3) into out (3,): the rotation from
-    orientation b to orientation a, world frame."""
-    product = np.empty((3, 3))
+    orientation b to orientation a, world frame (`product`, (3, 3): scratch for a b^T)."""
     for r in range(3):
         for c in range(3):
             product[r, c] = a[r, 0] * b[c, 0] + a[r, 1] * b[c, 1] + a[r, 2] * b[c, 2]
@@ -107,8 +106,9 @@ def log_relative(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
 
 @numba.njit(cache=True)
 def _relative_rows(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    product = np.empty((3, 3))
     for n in range(out.shape[0]):
-        log_relative(a[n], b[n], out[n])
+        log_relative(a[n], b[n], out[n], product)
 
 
 def relative_rotvec(a: np.ndarray, b: np.ndarray) -> np.ndarray:

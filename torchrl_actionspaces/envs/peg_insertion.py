@@ -207,13 +207,16 @@ def insertion_reward(
 ) -> None:
     """r = -w1 ||hole_base - peg_tip||^2 - w2 ||rotvec(R_hole R_tip^T)||^2 (per second)
     of every world; operations ordered as numpy's."""
-    rotation = np.empty(3)
+    rotation, product = np.empty(3), np.empty((3, 3))
     for n in range(reward.shape[0]):
         distance = 0.0
         for r in range(3):
             distance += (site_xpos[n, hole_base, r] - site_xpos[n, tip, r]) ** 2
         log_relative(
-            site_xmat[n, hole_base].reshape(3, 3), site_xmat[n, tip].reshape(3, 3), rotation
+            site_xmat[n, hole_base].reshape(3, 3),
+            site_xmat[n, tip].reshape(3, 3),
+            rotation,
+            product,
         )
         angle = rotation[0] ** 2 + rotation[1] ** 2 + rotation[2] ** 2
         reward[n] = -w1 * distance - w2 * angle

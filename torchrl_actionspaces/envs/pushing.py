@@ -60,21 +60,21 @@ def pushing_reward(
     every world, as the module states: dp = p_block - p_target, dtheta =
     rotvec(R_target R_block^T), alpha the tilt atan2(||a_xy||, -a_z) of the peg axis a
     (tilt) or ||rotvec(R_tip R_down^T)|| (not tilt); operations ordered as numpy's."""
-    dtheta, tip_rotation = np.empty(3), np.empty(3)
+    dtheta, tip_rotation, product = np.empty(3), np.empty(3), np.empty((3, 3))
     w1, w2, w3, w4 = weights[0], weights[1], weights[2], weights[3]
     for n in range(reward.shape[0]):
         d0 = qpos[n, block_qpos] - target_pos[0]
         d1 = qpos[n, block_qpos + 1] - target_pos[1]
         d2 = qpos[n, block_qpos + 2] - target_pos[2]
         position_error = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        log_relative(target_mat, xmat[n, block].reshape(3, 3), dtheta)
+        log_relative(target_mat, xmat[n, block].reshape(3, 3), dtheta, product)
         rotation_error = np.sqrt(dtheta[0] ** 2 + dtheta[1] ** 2 + dtheta[2] ** 2)
         R_tip = site_xmat[n, tip].reshape(3, 3)
         if tilt:
             horizontal = np.sqrt(R_tip[0, 2] * R_tip[0, 2] + R_tip[1, 2] * R_tip[1, 2])
             angle = np.arctan2(horizontal, -R_tip[2, 2])
         else:
-            log_relative(R_tip, PEG_DOWN, tip_rotation)
+            log_relative(R_tip, PEG_DOWN, tip_rotation, product)
             angle = np.sqrt(tip_rotation[0] ** 2 + tip_rotation[1] ** 2 + tip_rotation[2] ** 2)
         height = site_xpos[n, tip, 2] - TIP_HEIGHT_M
         reward[n] = -w1 * position_error - w2 * rotation_error - w3 * height**2 - w4 * angle**2

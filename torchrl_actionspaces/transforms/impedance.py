@@ -185,26 +185,26 @@ def task_acceleration(
     with (A + 1e-6 I) y1 = K e + B (xd_des - J qdot) and A y2 = J qdot (Cholesky).
     """
     e, xd, xdd = np.empty(6), np.empty(6), np.empty(6)
-    y1, y2 = np.empty(6), np.empty(6)
-    A = np.empty((6, 6))
+    y1, y2, work = np.empty(6), np.empty(6), np.empty(6)
+    A, L, product = np.empty((6, 6)), np.empty((6, 6)), np.empty((3, 3))
     for n in range(J.shape[0]):
         Jn = J[n]
         for r in range(6):
             xd[r] = dot(Jn[r], qdot[n])
         for r in range(3):
             e[r] = x_des[n, r] - x[n, r]
-        log_relative(R_des[n], R[n], e[3:])
+        log_relative(R_des[n], R[n], e[3:], product)
         for r in range(6):
             xdd[r] = K[n, r] * e[r] + B[n, r] * (xd_des[n, r] - xd[r])
-        for r in range(6):
-            for c in range(6):
+        for r in range(6):  # the lower triangle: all that cholesky_factor reads
+            for c in range(r + 1):
                 A[r, c] = dot(Jn[r], Jn[c])
-        undamped = cholesky_solve(A, xd, y2)
+        undamped = cholesky_solve(A, xd, y2, L, work)
         for r in range(6):
             A[r, r] += pinv_damping
-        cholesky_solve(A, xdd, y1)
+        cholesky_solve(A, xdd, y1, L, work)
         if not undamped:
-            cholesky_solve(A, xd, y2)
+            cholesky_solve(A, xd, y2, L, work)
         for c in range(7):
             total = 0.0
             for r in range(6):
@@ -222,13 +222,15 @@ def dot(a: np.ndarray, b: np.ndarray) -> float:
 
 
 @numba.njit(cache=True)
-def cholesky_solve(A: np.ndarray, b: np.ndarray, out: np.ndarray) -> bool:
-    """Solve A out = b for symmetric positive definite A (A = L L^T); False, with out
+def cholesky_solve(
+    A: np.ndarray, b: np.ndarray, out: np.ndarray, L: np.ndarray, work: np.ndarray
+) -> bool:
+    """Solve A out = b for symmetric positive definite A (A = L L^T, L and `work` (the
+    forward substitution) scratch arrays of A's shape and b's); False, with out
     untouched, if A is not positive definite."""
-    L = np.empty(A.shape)
     if not cholesky_factor(A, L):
         return False
-    cholesky_substitute(L, b, out)
+    cholesky_substitute(L, b, out, work)
     return True
 
 
@@ -253,10 +255,9 @@ def cholesky_factor(A: np.ndarray, L: np.ndarray) -> bool:
 
 
 @numba.njit(cache=True)
-def cholesky_substitute(L: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
-    """out = (L L^T)^-1 b by forward then back substitution."""
+def cholesky_substitute(L: np.ndarray, b: np.ndarray, out: np.ndarray, y: np.ndarray) -> None:
+    """out = (L L^T)^-1 b by forward (into y) then back substitution."""
     size = L.shape[0]
-    y = np.empty(size)
     for i in range(size):
         s = b[i]
         for k in range(i):

@@ -136,8 +136,8 @@ def task_torque(
     B_null Hd qdot with A w = f and A z = J qdot (Cholesky).
     """
     e, xd, f = np.empty(6), np.empty(6), np.empty(6)
-    w, z = np.empty(6), np.empty(6)
-    L, LA = np.empty((7, 7)), np.empty((6, 6))
+    w, z, work = np.empty(6), np.empty(6), np.empty(6)
+    L, LA, product = np.empty((7, 7)), np.empty((6, 6)), np.empty((3, 3))
     Z, A = np.empty((7, 6)), np.empty((6, 6))
     for n in range(J.shape[0]):
         Jn = J[n]
@@ -145,7 +145,7 @@ def task_torque(
             xd[r] = dot(Jn[r], qdot[n])
         for r in range(3):
             e[r] = x_des[n, r] - x[n, r]
-        log_relative(R_des[n], R[n], e[3:])
+        log_relative(R_des[n], R[n], e[3:], product)
         for r in range(6):
             f[r] = K[n, r] * e[r] + B[n, r] * (xd_des[n, r] - xd[r])
         cholesky_factor(Hd[n], L)  # a mass matrix: positive definite
@@ -163,8 +163,8 @@ def task_torque(
                 A[r, c] = s
             A[r, r] += inertia_damping
         cholesky_factor(A, LA)  # positive definite: lambda > 0
-        cholesky_substitute(LA, f, w)
-        cholesky_substitute(LA, xd, z)
+        cholesky_substitute(LA, f, w, work)
+        cholesky_substitute(LA, xd, z, work)
         for c in range(7):
             total = 0.0
             for r in range(6):
