@@ -1,12 +1,11 @@
 """The ablation table and curves from settings' run directories with known answers, and
 the committed ablation table from its committed runs."""
 
-import shlex
 from pathlib import Path
 
 from test_analysis import STEP, learns_after, png_size, write_run
 
-from torchrl_actionspaces.ablation import load_settings, main, table_markdown
+from torchrl_actionspaces.ablation import load_settings, main, readme_command, table_markdown
 
 
 def test_table_rows_per_setting_entries_per_seed(tmp_path, capsys):
@@ -52,11 +51,9 @@ def test_the_committed_ablation_table_is_what_its_command_gives(tmp_path, monkey
     """docs/results/ablation/README.md's command, run over the committed runs, writes the
     committed table.md byte for byte."""
     results = Path(__file__).resolve().parents[1] / "docs" / "results"
-    readme = (results / "ablation" / "README.md").read_text()
-    start = readme.index("python -m torchrl_actionspaces.ablation")
-    command = shlex.split(readme[start : readme.index("```", start)].replace("\\\n", " "))
+    command = readme_command(results / "ablation" / "README.md")
     out = command.index("--out")
     command[out + 1] = str(tmp_path)
     monkeypatch.chdir(results.parents[1])  # the command's paths are from the repository
-    assert main(command[3:]) == 0
+    assert main(command) == 0
     assert (tmp_path / "table.md").read_text() == (results / "ablation" / "table.md").read_text()

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import shlex
 from pathlib import Path
 
 import numpy as np
@@ -166,10 +167,19 @@ def plot(settings: dict[str, list[RunResult]], out: Path) -> list[Path]:
     return save_figure(fig, [out / "curves.png", out / "curves.pdf"], dpi=110)
 
 
+PROG = "python -m torchrl_actionspaces.ablation"
+
+
+def readme_command(readme: Path) -> list[str]:
+    """The arguments of the first `python -m torchrl_actionspaces.ablation` command in
+    `readme` (up to the end of its code block, lines joined at trailing backslashes)."""
+    text = readme.read_text()
+    start = text.index(PROG) + len(PROG)
+    return shlex.split(text[start : text.index("```", start)].replace("\\\n", " "))
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m torchrl_actionspaces.ablation", description=__doc__.split("\n\n")[0]
-    )
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     parser.add_argument("root", type=Path, help="one subdirectory of runs per setting")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--order", help="comma-separated settings, in table order")

@@ -21,7 +21,7 @@ import os
 import subprocess
 from pathlib import Path
 
-from torchrl_actionspaces import analysis, episodes, profiles, sweep
+from torchrl_actionspaces import ablation, analysis, episodes, profiles, sweep
 
 RESULTS = Path(__file__).resolve().parent
 STUDY = RESULTS / "study"
@@ -65,6 +65,8 @@ def main() -> None:
     pack_new_seeds(ABLATION_RUNS)
     out = STUDY / "analysis"
     analysis.main(["docs/results/study", "--out", "docs/results/study/analysis", *EXPECTED])
+    # the ablation's table reads the study's seeds 0 and 1 as its released row
+    ablation.main(ablation.readme_command(RESULTS / "ablation" / "README.md"))
     settings = profiles.profile_markdown("released", ALGORITHMS, TASKS, CONTROLLERS)
     (STUDY / "settings.md").write_text(settings)
     page = (RESULTS / "README.md").read_text()
