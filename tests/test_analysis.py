@@ -246,3 +246,18 @@ def test_figures_are_palette_pngs_and_reproducible(tmp_path):
     palette = np.asarray(image.convert("RGB"), dtype=float)
     assert palette.shape == full.shape
     assert np.abs(palette - full).mean() < 0.5  # of 255 (a blank figure: 14)
+
+
+def test_no_figures_writes_the_tables_only(tmp_path):
+    """--no-figures: table.md, table.tex and aggregate.md, the same as with the figures,
+    and no PNG or PDF."""
+    write_run(tmp_path / "runs", "ppo", "hammer", "impedance", 0, learns_after(10))
+    assert analysis.main([str(tmp_path / "runs"), "--out", str(tmp_path / "with")]) == 0
+    argv = [str(tmp_path / "runs"), "--out", str(tmp_path / "without"), "--no-figures"]
+    assert analysis.main(argv) == 0
+    assert sorted(p.name for p in (tmp_path / "without").iterdir()) == [
+        "aggregate.md", "table.md", "table.tex",
+    ]  # fmt: skip
+    for name in ("aggregate.md", "table.md", "table.tex"):
+        assert (tmp_path / "with" / name).read_text() == (tmp_path / "without" / name).read_text()
+    assert (tmp_path / "with" / "curves.png").exists()

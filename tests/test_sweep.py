@@ -385,3 +385,19 @@ def test_a_seed_published_by_the_earlier_sweep_is_packed_in_place(tmp_path):
     files = {p: p.read_bytes() for p in seed_dir.rglob("*") if p.is_file()}
     sweep.pack_published(seed_dir)
     assert files == {p: p.read_bytes() for p in seed_dir.rglob("*") if p.is_file()}
+
+
+def test_a_seed_whose_episodes_do_not_parse_is_left_as_it_is(tmp_path):
+    """Packing a directory whose episodes.csv.gz is cut short (a sweep still writing it)
+    raises, and leaves its episodes and its whole logs untouched: nothing is lost."""
+    text = "end_step,score,return\n" + "".join(f"{31 * k},0.5,-1.0\n" for k in range(1, 90))
+    seed_dir = tmp_path / "seed0"
+    (seed_dir / "run" / "scalars").mkdir(parents=True)
+    (seed_dir / "episodes.csv.gz").write_bytes(gzip.compress(text.encode())[:-12])
+    (seed_dir / "run" / "scalars" / "score.csv").write_text(
+        "".join(f"{31 * k},0.5\n" for k in range(1, 90))
+    )
+    files = {p: p.read_bytes() for p in seed_dir.rglob("*") if p.is_file()}
+    with pytest.raises((EOFError, ValueError)):
+        sweep.pack_published(seed_dir)
+    assert files == {p: p.read_bytes() for p in seed_dir.rglob("*") if p.is_file()}

@@ -191,6 +191,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--horizon", help='per algorithm "sac=150000": longer runs read as this budget'
     )
+    parser.add_argument("--no-figures", action="store_true", help="write the table only")
     args = parser.parse_args(argv)
     try:
         extra = {}
@@ -217,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
     text = table_markdown(settings)
     (args.out / "table.md").write_text(text + "\n")
     print(text)
-    for path in [args.out / "table.md", *plot(settings, args.out)]:
+    for path in [args.out / "table.md", *([] if args.no_figures else plot(settings, args.out))]:
         print(f"wrote {path}")
     return 0
 

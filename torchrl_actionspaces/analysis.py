@@ -488,9 +488,11 @@ def analyze(
     controllers: list[str] | None = None,
     seeds: list[int] | None = None,
     bootstrap_seed: int = 0,
+    figures: bool = True,
 ) -> Table:
     """Find the runs under `paths`, write table.md, table.tex, curves.png, curves.pdf,
-    and the view across tasks: aggregate.md, profiles.png, profiles.pdf."""
+    and the view across tasks: aggregate.md, profiles.png, profiles.pdf (the figures
+    only with `figures`)."""
     from torchrl_actionspaces.aggregate import aggregate_markdown, plot_profiles
 
     runs, unreadable = find_runs(paths)
@@ -500,9 +502,10 @@ def analyze(
     out.mkdir(parents=True, exist_ok=True)
     (out / "table.md").write_text(table_markdown(table))
     (out / "table.tex").write_text(table_latex(table))
-    plot_curves(table, out)
     (out / "aggregate.md").write_text(aggregate_markdown(table))
-    plot_profiles(table, out)
+    if figures:
+        plot_curves(table, out)
+        plot_profiles(table, out)
     return table
 
 
@@ -521,6 +524,7 @@ def main(argv: list[str] | None = None) -> int:
     expected.add_argument("--algorithms")
     expected.add_argument("--seeds", help='"0,1,2" or "0-4"')
     parser.add_argument("--bootstrap-seed", type=int, default=0)
+    parser.add_argument("--no-figures", action="store_true", help="write the tables only")
     parser.add_argument(
         "--compare",
         type=Path,
@@ -538,6 +542,7 @@ def main(argv: list[str] | None = None) -> int:
             args.controllers and parse_list(args.controllers, tuple(CONTROLLERS), "controller"),
             parse_seeds(args.seeds) if args.seeds else None,
             args.bootstrap_seed,
+            figures=not args.no_figures,
         )
         reference = args.compare and make_table(  # the same cells, where they are committed
             find_runs([args.compare])[0], table.algorithms, table.tasks, table.controllers
@@ -547,7 +552,9 @@ def main(argv: list[str] | None = None) -> int:
     print(table_markdown(table))
     if reference:
         print(comparison_markdown(table, reference, args.compare))
-    for name in ("table.md", "table.tex", "curves.png", "curves.pdf", "aggregate.md"):
+    names = ["table.md", "table.tex", "aggregate.md"]
+    names += [] if args.no_figures else ["curves.png", "curves.pdf", "profiles.png", "profiles.pdf"]
+    for name in names:
         print(f"wrote {args.out / name}")
     return 0
 

@@ -225,19 +225,25 @@ def pack_published(seed_dir: Path) -> None:
     """Make a published seed directory small, in place: its episodes.csv (or the
     episodes.csv.gz an earlier sweep published) becomes episodes.npz
     (`episodes.write_npz`: end_step and score), and each CSV log keeps one row per
-    `LOG_BIN_STEPS` steps (`thin_log`). The episodes file is replaced last, so a
-    directory that still holds the CSV has not been packed completely."""
+    `LOG_BIN_STEPS` steps (`thin_log`). Episodes that do not parse raise before anything
+    is written; each file is replaced atomically, and the CSV is deleted last, so a
+    directory that still holds it has not been packed completely (packing it again
+    finishes the job)."""
+    sources = [seed_dir / n for n in ("episodes.csv", episodes.PUBLISHED_BEFORE)]
+    sources = [path for path in sources if path.exists()]
+    for path in sources:
+        data = path.read_bytes()
+        text = (gzip.decompress(data) if path.suffix == ".gz" else data).decode()
+        episodes.write_npz(text, seed_dir / episodes.PUBLISHED)
     for log in seed_dir.glob("*/scalars/*.csv"):
-        thinned = thin_log(log.read_text())
-        if thinned != log.read_text():
-            log.write_text(thinned)
-    for name in ("episodes.csv", episodes.PUBLISHED_BEFORE):
-        path = seed_dir / name
-        if path.exists():
-            data = path.read_bytes()
-            text = (gzip.decompress(data) if name.endswith(".gz") else data).decode()
-            episodes.write_npz(text, seed_dir / episodes.PUBLISHED)
-            path.unlink()
+        text = log.read_text()
+        thinned = thin_log(text)
+        if thinned != text:
+            tmp = log.with_name(log.name + ".tmp")
+            tmp.write_text(thinned)
+            os.replace(tmp, log)
+    for path in sources:
+        path.unlink()
 
 
 def thin_log(text: str, bin_steps: int = LOG_BIN_STEPS) -> str:

@@ -1,6 +1,6 @@
 """Regenerate the study's tables and paste them into the results page.
 
-    python docs/results/update_page.py
+    python docs/results/update_page.py [--figures]
 
 Packs newly published seeds of the study and the ablation (`sweep.pack_published`:
 episodes.npz, thinned CSV logs; their frozen sweeps publish episodes.csv.gz and whole logs;
@@ -19,6 +19,7 @@ import gzip
 import json
 import os
 import subprocess
+import sys
 from pathlib import Path
 
 from torchrl_actionspaces import ablation, analysis, episodes, profiles, sweep
@@ -32,41 +33,54 @@ EXPECTED = ["--algorithms", ",".join(ALGORITHMS), "--tasks", ",".join(TASKS)]
 EXPECTED += ["--controllers", ",".join(CONTROLLERS), "--seeds", "0-4"]
 
 
-def pack_new_seeds(tree: Path) -> None:
-    """`sweep.pack_published` each seed directory under `tree` whose
-    episodes.csv.gz is not committed as it is (untracked, or republished by the sweep's
-    second pass; the study's frozen sweep publishes the CSV and whole logs), once it
-    holds every episode its summary.json counts (the sweep publishes while this runs)."""
+def published_count(seed_dir: Path) -> int | None:
+    """How many episodes a published seed directory holds: its episodes.csv.gz's rows
+    (the frozen sweep's), else its episodes.npz's; None if neither reads whole."""
+    try:
+        if (seed_dir / episodes.PUBLISHED_BEFORE).exists():
+            text = gzip.decompress((seed_dir / episodes.PUBLISHED_BEFORE).read_bytes()).decode()
+            return text.count("\n") - 1
+        return len(episodes.read_episodes(seed_dir)[0])
+    except (OSError, EOFError, ValueError):
+        return None
+
+
+def pack_new_seeds(tree: Path) -> list[Path]:
+    """`sweep.pack_published` each seed directory under `tree` that is not committed as
+    it is (untracked, or republished by the sweep's second pass; the frozen sweeps
+    publish episodes.csv.gz and whole logs), once it holds every episode its
+    summary.json counts. Returns the directories that do not yet: the sweep publishes
+    while this runs, summary.json before the episodes."""
     changed = subprocess.run(
         ["git", "ls-files", "--others", "--modified", "--exclude-standard", "--", str(tree)],
         capture_output=True, text=True, check=True,
     ).stdout.split()  # fmt: skip
-    for name in sorted(set(changed)):
-        path = Path(name)
-        if path.name != episodes.PUBLISHED_BEFORE or not path.exists():
-            continue
-        try:  # the sweep may be writing it right now: leave it for the next run
-            lines = gzip.decompress(path.read_bytes()).decode().count("\n")
-            count = json.loads(path.with_name("summary.json").read_text())["episodes"]
-        except (OSError, EOFError, ValueError, KeyError):
-            count, lines = None, 0
-        if count is None or lines != count + 1:
-            print(f"{path}: not completely published yet, left as it is")
-            continue
+    names = {"summary.json", episodes.PUBLISHED_BEFORE}
+    waiting = []
+    for seed_dir in sorted({Path(n).parent for n in changed if Path(n).name in names}):
         try:
-            sweep.pack_published(path.parent)
-        except (OSError, ValueError) as error:  # the others are still packed
-            print(f"{path.parent}: not packed ({error}), left as it is")
+            count = json.loads((seed_dir / "summary.json").read_text())["episodes"]
+        except (OSError, ValueError, KeyError):
+            count = None
+        if count is None or published_count(seed_dir) != count:
+            waiting.append(seed_dir)
+        elif (seed_dir / episodes.PUBLISHED_BEFORE).exists():
+            sweep.pack_published(seed_dir)
+    return waiting
 
 
 def main() -> None:
     os.chdir(RESULTS.parents[1])  # the repository: the tables' notes name paths from it
-    pack_new_seeds(STUDY)
-    pack_new_seeds(ABLATION_RUNS)
+    waiting = pack_new_seeds(STUDY) + pack_new_seeds(ABLATION_RUNS)
+    if waiting:  # the tables would read them half-published
+        listed = "\n".join(f"  {path}" for path in waiting)
+        raise SystemExit(f"not completely published yet, run again in a moment:\n{listed}")
     out = STUDY / "analysis"
-    analysis.main(["docs/results/study", "--out", "docs/results/study/analysis", *EXPECTED])
+    figures = [] if "--figures" in sys.argv[1:] else ["--no-figures"]
+    study = ["docs/results/study", "--out", "docs/results/study/analysis"]
+    analysis.main([*study, *EXPECTED, *figures])
     # the ablation's table reads the study's seeds 0 and 1 as its released row
-    ablation.main(ablation.readme_command(RESULTS / "ablation" / "README.md"))
+    ablation.main([*ablation.readme_command(RESULTS / "ablation" / "README.md"), *figures])
     settings = profiles.profile_markdown("released", ALGORITHMS, TASKS, CONTROLLERS)
     (STUDY / "settings.md").write_text(settings)
     page = (RESULTS / "README.md").read_text()
