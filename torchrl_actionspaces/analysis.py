@@ -502,9 +502,10 @@ def analyze(
     out.mkdir(parents=True, exist_ok=True)
     (out / "table.md").write_text(table_markdown(table))
     (out / "table.tex").write_text(table_latex(table))
-    (out / "aggregate.md").write_text(aggregate_markdown(table))
     if figures:
         plot_curves(table, out)
+    (out / "aggregate.md").write_text(aggregate_markdown(table))
+    if figures:
         plot_profiles(table, out)
     return table
 
