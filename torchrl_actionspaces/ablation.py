@@ -131,11 +131,17 @@ def table_markdown(settings: dict[str, list[RunResult]]) -> str:
 
 
 def plot(settings: dict[str, list[RunResult]], out: Path) -> list[Path]:
+    """curves.png and curves.pdf: one panel per algorithm x task x controller, each
+    setting's median rolling score with its interquartile band; `released` in black, the
+    others in distinct colours (tab20, in table order)."""
     panels = [(a, t, c) for a, t, cs in cells(settings) for c in cs]
     cols = min(4, len(panels))
     rows = -(-len(panels) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 2.8 * rows), squeeze=False)
-    colors = {name: f"C{i}" for i, name in enumerate(settings)}
+    palette = plt.get_cmap("tab20").colors
+    others = [name for name in settings if name != "released"]
+    colors = {name: palette[i % len(palette)] for i, name in enumerate(others)}
+    colors["released"] = "black"
     for ax, (algorithm, task, controller) in zip(axes.flat, panels, strict=False):
         for name, runs in settings.items():
             group = of(runs, algorithm, task, controller)

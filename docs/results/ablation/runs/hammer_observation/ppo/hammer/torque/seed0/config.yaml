@@ -1,0 +1,43 @@
+algorithm: ppo
+task: hammer
+controller: torque
+seed: 0
+seeds:
+- 0
+- 1
+profile: paper
+released: hammer_observation,nail_observation_scale
+paper: ''
+total_frames: 1000000
+output_dir: /work/runs/ablation/hammer_observation/ppo/hammer/torque
+resume: false
+num_envs: 8
+frames_per_batch: 2048
+lr: 0.00025
+gamma: 1.0
+gae_lambda: 0.95
+vf_coef: 0.5
+ent_coef: 0.01
+max_grad_norm: 0.5
+num_minibatches: 4
+epochs: 4
+clip_epsilon: 0.2
+hidden: 64
+timeout_terminal: true
+obs_norm: false
+controller_settings: {}
+env_settings:
+  observation: state
+  nail_observation_scale: 10.0
+window: 100
+criterion: 0.8
+stop_at_criterion: true
+exit_on_agent_stop: false
+checkpoint_interval: 50000
+num_collectors: 0
+torch_threads: 1
+video_interval: 0
+progress: false
+logger:
+  backend: csv
+  project: torchrl-actionspaces
