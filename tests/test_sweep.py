@@ -352,16 +352,18 @@ def test_published_runs_give_the_same_table_as_the_run_directories(tmp_path):
 def test_published_logs_keep_one_row_per_bin_and_every_sparse_row():
     """A per-episode log (SAC: a row every 31 steps) keeps the last row of each
     2,000-step bin, as written; PPO's per-update rows (every 2,048 steps) stay whole; a
-    resumed run's repeated steps keep their order."""
+    resumed run's repeated steps keep their order. Published logs use 10,000-step bins."""
     per_episode = "".join(f"{31 * k},{k / 10}\n" for k in range(1, 200))  # to step 6169
-    thinned = sweep.thin_log(per_episode).splitlines()
+    thinned = sweep.thin_log(per_episode, 2000).splitlines()
     assert thinned == ["1984,6.4", "3999,12.9", "5983,19.3", "6169,19.9"]
     assert set(thinned) <= set(per_episode.splitlines())
     per_update = "".join(f"{2048 * k},{k}\n" for k in range(1, 50))
-    assert sweep.thin_log(per_update) == per_update
+    assert sweep.thin_log(per_update, 2000) == per_update
     resumed = "1000,a\n1900,b\n2100,c\n1500,d\n1999,e\n2500,f\n"
-    assert sweep.thin_log(resumed) == "1900,b\n2100,c\n1999,e\n2500,f\n"
-    assert sweep.thin_log("") == ""
+    assert sweep.thin_log(resumed, 2000) == "1900,b\n2100,c\n1999,e\n2500,f\n"
+    assert sweep.thin_log("", 2000) == ""
+    assert sweep.thin_log(per_episode).splitlines() == ["6169,19.9"]
+    assert sweep.LOG_BIN_STEPS == 10_000
 
 
 def test_a_seed_published_by_the_earlier_sweep_is_packed_in_place(tmp_path):
@@ -381,7 +383,7 @@ def test_a_seed_published_by_the_earlier_sweep_is_packed_in_place(tmp_path):
     after = episodes.read_episodes(seed_dir)
     assert all(np.array_equal(a, b) for a, b in zip(before, after, strict=True))
     packed = (seed_dir / "run" / "scalars" / "episode_score.csv").read_text()
-    assert packed == sweep.thin_log(log) and len(packed.splitlines()) == 2
+    assert packed == sweep.thin_log(log) and packed.splitlines() == [log.splitlines()[-1]]
     files = {p: p.read_bytes() for p in seed_dir.rglob("*") if p.is_file()}
     sweep.pack_published(seed_dir)
     assert files == {p: p.read_bytes() for p in seed_dir.rglob("*") if p.is_file()}

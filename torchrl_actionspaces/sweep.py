@@ -198,7 +198,7 @@ class RunSpec:
 
 
 # --- publishing ----------------------------------------------------------------------------
-LOG_BIN_STEPS = 2000  # a published CSV log keeps one row per this many steps
+LOG_BIN_STEPS = 10_000  # a published CSV log keeps one row per this many steps
 
 
 def publish_seed(spec: RunSpec, seed: int, dest: Path) -> Path | None:
