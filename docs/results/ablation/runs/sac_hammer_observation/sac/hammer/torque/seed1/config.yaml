@@ -1,0 +1,44 @@
+algorithm: sac
+task: hammer
+controller: torque
+seed: 1
+seeds:
+- 0
+- 1
+profile: paper
+released: hammer_observation,nail_observation_scale
+paper: ''
+total_frames: 150000
+output_dir: /work/runs/ablation/sac_hammer_observation/sac/hammer/torque
+resume: false
+num_envs: 1
+frames_per_batch: 1
+utd_ratio: 1
+learning_starts: 100
+buffer_size: 50000
+batch_size: 64
+lr: 0.0003
+gamma: 0.99
+tau: 0.005
+alpha_init: 1.0
+hidden: 64
+reward_scale: null
+timeout_terminal: true
+obs_norm: false
+controller_settings: {}
+env_settings:
+  observation: state
+  nail_observation_scale: 10.0
+window: 100
+criterion: 0.8
+stop_at_criterion: true
+exit_on_agent_stop: false
+checkpoint_interval: 25000
+num_collectors: 0
+torch_threads: 1
+log_interval: 1000
+video_interval: 0
+progress: false
+logger:
+  backend: csv
+  project: torchrl-actionspaces
