@@ -72,10 +72,16 @@ def write_npz(text: str, path: Path) -> None:
             np.lib.format.write_array(member, array)
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             archive.writestr(info, member.getvalue(), compress_type=zipfile.ZIP_LZMA)
+    write_atomic(path, buffer.getvalue())
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """`data` as the file `path`, atomically: written and synced beside it, then
+    renamed over it, so a reader sees the old file or the new one."""
     with tempfile.NamedTemporaryFile(
         dir=path.parent, prefix=path.name + ".", suffix=".tmp", delete=False
     ) as tmp:
-        tmp.write(buffer.getvalue())
+        tmp.write(data)
         tmp.flush()
         os.fsync(tmp.fileno())
     try:

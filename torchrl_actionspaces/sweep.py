@@ -239,9 +239,7 @@ def pack_published(seed_dir: Path) -> None:
         text = log.read_text()
         thinned = thin_log(text)
         if thinned != text:
-            tmp = log.with_name(log.name + ".tmp")
-            tmp.write_text(thinned)
-            os.replace(tmp, log)
+            episodes.write_atomic(log, thinned.encode())
     for path in sources:
         path.unlink()
 
