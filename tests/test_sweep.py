@@ -2,10 +2,15 @@
 with real tiny recipe runs."""
 
 import dataclasses
+import errno
+import fcntl
 import gzip
 import json
 import os
 import signal
+import socket
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -15,7 +20,8 @@ import submitit
 
 from torchrl_actionspaces import episodes, sweep
 from torchrl_actionspaces.analysis import find_runs, make_table, table_markdown
-from torchrl_actionspaces.config import parse_seeds
+from torchrl_actionspaces.config import load_config, parse_seeds
+from torchrl_actionspaces.runs import AgentRuns, RunInUseError, lock_run_dir, run_dir_holder
 
 TINY = ["num_envs=2", "frames_per_batch=256", "logger.backend=none"]
 
@@ -403,3 +409,64 @@ def test_a_seed_whose_episodes_do_not_parse_is_left_as_it_is(tmp_path):
     with pytest.raises((EOFError, ValueError)):
         sweep.pack_published(seed_dir)
     assert files == {p: p.read_bytes() for p in seed_dir.rglob("*") if p.is_file()}
+
+
+def test_a_seed_being_trained_is_locked_against_a_second_run(tmp_path, capsys):
+    """Two sweeps on one root must not train one seed: the process training a seed holds
+    its run.lock, a second run of it stops with an error naming the holder, the sweep
+    reports the cell busy and launches nothing for it, and the lock goes with the
+    holder however it ends (SIGKILL here), so no stale lock blocks the resume."""
+    cell = tmp_path / "ppo" / "hammer" / "torque"
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLD_LOCK, str(cell / "seed0")], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        who = f"pid {holder.pid} on {socket.gethostname()}"
+        assert run_dir_holder(cell / "seed0") == who
+        cfg = load_config(
+            sweep.RECIPES / "ppo.yaml",
+            [f"output_dir={cell}", "total_frames=60", "logger.backend=none", "progress=false"],
+        )
+        with pytest.raises(RunInUseError, match=f"seed0 is being trained by {who}"):
+            AgentRuns(cfg, "ppo", [0])
+        argv = ["--root", str(tmp_path), "--tasks", "hammer", "--controllers", "torque"]
+        argv += ["--algorithms", "ppo", "--seeds", "0", "--frames", "512", "--dry-run", *TINY]
+        assert sweep.main(argv) == 0
+        out = capsys.readouterr().out
+        assert f"busy    ppo/hammer/torque/seeds 0: seed 0 is being trained by {who}" in out
+        assert "0 processes to launch (0 seeds), 0 seeds complete, 1 being trained" in out
+    finally:
+        holder.kill()
+        holder.wait()
+    assert run_dir_holder(cell / "seed0") is None
+    assert sweep.main(argv) == 0
+    assert "fresh   ppo/hammer/torque/seeds 0 (512 steps each)" in capsys.readouterr().out
+    runs = AgentRuns(cfg, "ppo", [0])  # this process now; free again once the seed finishes
+    assert run_dir_holder(cell / "seed0") == f"pid {os.getpid()} on {socket.gethostname()}"
+    runs.finish()
+    assert run_dir_holder(cell / "seed0") is None
+
+
+HOLD_LOCK = """
+import sys, time
+from pathlib import Path
+from torchrl_actionspaces.runs import lock_run_dir
+handle = lock_run_dir(Path(sys.argv[1]))
+print("locked", flush=True)
+time.sleep(600)
+"""
+
+
+def test_a_file_system_without_flock_warns_and_trains_unlocked(tmp_path, monkeypatch):
+    """Where flock fails (ENOLCK: Lustre mounted without flock, say) a run warns that
+    nothing guards the seed and goes on, rather than refusing to train."""
+
+    def no_flock(handle, operation):
+        raise OSError(errno.ENOLCK, "No locks available")
+
+    monkeypatch.setattr(fcntl, "flock", no_flock)
+    with pytest.warns(UserWarning, match="nothing stops a second run"):
+        handle = lock_run_dir(tmp_path / "seed0")
+    assert handle.closed is False and run_dir_holder(tmp_path / "seed0") is None
+    handle.close()

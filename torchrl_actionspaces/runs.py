@@ -4,22 +4,26 @@ A recipe process trains K agents, one per seed. Each seed has its own directory
 `output_dir/seed<k>` holding `config.yaml`, the logger's files, `checkpoints/` (that
 agent's slice of every component, the last two, written atomically), `episodes.csv`
 (end step, score, return of every finished episode: the learning curve) and, when its
-run ends, `summary.json`. Resuming stacks the seeds' checkpoints of the newest frame
-count they all have.
+run ends, `summary.json`; `run.lock` is held by the process training the seed, so that a
+second run on it (another sweep on the same root, say) stops with an error instead of
+writing over it. Resuming stacks the seeds' checkpoints of the newest frame count they
+all have.
 """
 
 from __future__ import annotations
 
 import csv
+import fcntl
 import json
 import os
 import random
 import signal
+import socket
 import subprocess
 import time
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 import torch
@@ -36,6 +40,56 @@ from torchrl_actionspaces.measure import EpisodeTracker
 
 LOGGER_BACKENDS = ("csv", "wandb", "none")
 KEEP_CHECKPOINTS = 2
+LOCK_NAME = "run.lock"  # in a seed directory: held by the process training that seed
+
+
+class RunInUseError(InputError):
+    """A seed directory is being trained by another process."""
+
+
+def lock_run_dir(seed_dir: Path) -> IO[str]:
+    """Hold `seed_dir/run.lock` exclusively (flock; the system releases it when the
+    process ends, however it ends) and write who holds it; RunInUseError naming the
+    holder when another process does. Keep the returned file open while training."""
+    seed_dir.mkdir(parents=True, exist_ok=True)
+    handle = open(seed_dir / LOCK_NAME, "a+")
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.seek(0)
+        holder = handle.read().strip() or "another process"
+        handle.close()
+        raise RunInUseError(
+            f"{seed_dir} is being trained by {holder}; two runs must not write one seed "
+            "(wait for it, or stop it: it checkpoints on SIGTERM)"
+        ) from None
+    except OSError as error:  # a file system without flock (Lustre without -o flock, say)
+        warnings.warn(
+            f"cannot lock {handle.name} ({error}); nothing stops a second run on this seed",
+            stacklevel=2,
+        )
+    handle.seek(0)
+    handle.truncate()
+    handle.write(f"pid {os.getpid()} on {socket.gethostname()}\n")
+    handle.flush()
+    return handle
+
+
+def run_dir_holder(seed_dir: Path) -> str | None:
+    """Who holds `seed_dir`'s lock (see `lock_run_dir`), or None when no process does."""
+    try:
+        handle = open(seed_dir / LOCK_NAME)
+    except FileNotFoundError:
+        return None
+    with handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return handle.read().strip() or "another process"
+        except OSError:  # no flock on this file system: nobody can be seen holding it
+            return None
+        fcntl.flock(handle, fcntl.LOCK_UN)
+        return None
 
 
 def make_logger(backend: str, output_dir: Path, exp_name: str, project: str):
@@ -213,6 +267,7 @@ class AgentRuns:
         self.num_agents = len(self.seeds)
         self.dir = Path(cfg["output_dir"])
         self.seed_dirs = [self.dir / f"seed{seed}" for seed in self.seeds]
+        self._locks = [lock_run_dir(seed_dir) for seed_dir in self.seed_dirs]
         if cfg["resume"] and not self._common_frames():
             raise MissingInputError(
                 f"resume=true but {', '.join(str(d / 'checkpoints') for d in self.seed_dirs)} "
@@ -454,6 +509,7 @@ class AgentRuns:
                 json.dump(summary, f, indent=2)
             os.replace(tmp, self.seed_dirs[k] / "summary.json")
             self.finished[k] = True
+            self._locks[k].close()  # its bookkeeping is over: the seed is free
             self.summaries[k] = summary
             summaries.append(summary)
             tqdm.write(

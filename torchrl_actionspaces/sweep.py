@@ -50,7 +50,7 @@ from torchrl_actionspaces.config import load_config, parse_seeds, parse_value
 from torchrl_actionspaces.defaults import ALGORITHMS
 from torchrl_actionspaces.envs import TASKS
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.runs import checkpoint_frame_counts
+from torchrl_actionspaces.runs import checkpoint_frame_counts, run_dir_holder
 from torchrl_actionspaces.transforms import CONTROLLERS
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
@@ -152,6 +152,15 @@ class RunSpec:
             return json.loads((self.run_dir(seed) / "summary.json").read_text())
         except (OSError, ValueError):
             return None
+
+    def busy(self) -> str | None:
+        """Who is training one of the seeds now (its `run.lock` held: another sweep on
+        the same root, say), or None."""
+        for seed in self.seeds:
+            holder = run_dir_holder(self.run_dir(seed))
+            if holder is not None:
+                return f"seed {seed} is being trained by {holder}"
+        return None
 
     def state(self) -> str:
         """ "complete" when every seed is, "resume" when they all have checkpoints, else
@@ -369,17 +378,24 @@ def plan(
 def pending(specs: list[RunSpec]) -> list[RunSpec]:
     """Print what will be launched (fresh or resumed) and what is skipped; return the
     processes to launch."""
-    todo = []
+    todo, busy_seeds = [], 0
     for spec in specs:
-        state = spec.state()
+        state, busy = spec.state(), spec.busy()
         if state == "complete":
             print(f"skip    {spec.name}: complete")
+        elif busy is not None:
+            print(f"busy    {spec.name}: {busy}; skipped")
+            busy_seeds += len(spec.seeds)
         else:
             print(f"{state:<7} {spec.name} ({spec.total_frames} steps each)")
             todo.append(spec)
     seeds = sum(len(spec.seeds) for spec in specs)
     launched = sum(len(spec.seeds) for spec in todo)
-    print(f"{len(todo)} processes to launch ({launched} seeds), {seeds - launched} seeds complete")
+    print(
+        f"{len(todo)} processes to launch ({launched} seeds), "
+        f"{seeds - launched - busy_seeds} seeds complete"
+        + (f", {busy_seeds} being trained elsewhere" if busy_seeds else "")
+    )
     return todo
 
 
@@ -416,6 +432,10 @@ def launch_local(
         while queue or running:
             while queue and len(running) < jobs:
                 spec = queue.pop(0)
+                busy = spec.busy()  # started by another sweep since the plan
+                if busy is not None:
+                    print(f"busy     {spec.name}: {busy}; skipped", flush=True)
+                    continue
                 resume = spec.state() == "resume"
                 running[spec.name] = (spec, spec.start(start_new_session=True), time.monotonic())
                 print(f"started  {spec.name}{' (resume)' if resume else ''}", flush=True)
