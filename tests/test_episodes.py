@@ -4,6 +4,8 @@
 from __future__ import annotations
 
 import gzip
+import io
+import zipfile
 
 import numpy as np
 import pytest
@@ -31,8 +33,10 @@ def test_published_npz_reads_back_exactly_and_is_deterministic(tmp_path):
     (run / "episodes.csv").write_text(text)
     episodes.write_npz(text, published / "episodes.npz")
     with np.load(published / "episodes.npz") as columns:
-        assert sorted(columns) == ["end_step", "score"]
-        assert columns["score"].dtype == np.float32 and columns["end_step"].dtype == np.int64
+        assert sorted(columns) == ["end_step_delta", "score"]
+        assert columns["score"].dtype == np.float32
+        assert columns["end_step_delta"].dtype == np.int64
+        assert columns["end_step_delta"].tolist() == [10, 10, 10, 10, 10]
         assert np.array_equal(columns["score"], VALUES.astype(np.float32), equal_nan=True)
     for own, copy in zip(read_episodes(run), read_episodes(published), strict=True):
         assert np.array_equal(own, copy, equal_nan=True)
@@ -57,6 +61,41 @@ def test_npz_is_smaller_than_the_gzipped_csv_it_replaces(tmp_path):
     episodes.write_npz(text, tmp_path / "episodes.npz")
     gz = gzip.compress(text.encode(), compresslevel=9)
     assert (tmp_path / "episodes.npz").stat().st_size < 0.4 * len(gz)
+
+
+def test_the_end_steps_stored_as_increments_cost_almost_nothing(tmp_path):
+    """A SAC run's 25k episodes (20 steps each, 1 env) of noisy float32 scores: stored as
+    increments (a constant 20), the end steps add under 1 kB to the scores' own bytes;
+    stored as themselves (the npz of 2026-12-17) they add over 15 kB (on the study's
+    runs, 17 of SAC hammering joint PD seed 0's 62 kB). The earlier npz still reads to
+    the same numbers."""
+    rng = np.random.default_rng(0)
+    n = 25_000
+    steps = np.arange(1, n + 1) * 20
+    scores = np.clip(rng.normal(0.1, 0.1, n), 0, 1).astype(np.float32)
+    text = "end_step,score,return\n" + "".join(
+        f"{s},{c},0.0\n" for s, c in zip(steps, scores, strict=True)
+    )
+    episodes.write_npz(text, tmp_path / "episodes.npz")
+
+    def archive(path, members):  # an npz as write_npz makes it, of the given members
+        with zipfile.ZipFile(path, "w") as zipped:
+            for name, array in members:
+                member = io.BytesIO()
+                np.lib.format.write_array(member, array)
+                zipped.writestr(f"{name}.npy", member.getvalue(), compress_type=zipfile.ZIP_LZMA)
+        return path.stat().st_size
+
+    scores_alone = archive(tmp_path / "scores.npz", [("score", scores)])
+    (tmp_path / "old").mkdir()
+    as_end_steps = archive(
+        tmp_path / "old" / "episodes.npz", [("end_step", steps.astype(np.int64)), ("score", scores)]
+    )
+    assert (tmp_path / "episodes.npz").stat().st_size - scores_alone < 1_000
+    assert as_end_steps - scores_alone > 15_000
+    for new, old in zip(read_episodes(tmp_path), read_episodes(tmp_path / "old"), strict=True):
+        assert np.array_equal(new, old)
+    assert read_episodes(tmp_path)[0].tolist() == steps.tolist()
 
 
 def test_runs_published_before_the_npz_format_still_read(tmp_path):

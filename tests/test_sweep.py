@@ -281,7 +281,7 @@ def test_a_regrouping_process_is_followed_by_one_for_the_rest_and_seeds_publish(
     """With exit_on_agent_stop a process exits once a seed stops at the criterion; the
     local launcher then starts one process for the seeds left (resuming them), until none
     is left: 3 seeds, 3 processes of 3, 2 and 1 seeds. Each seed that completes is
-    published without its checkpoints, episodes.csv's end_step and score in episodes.npz;
+    published without its checkpoints, episodes.csv's end steps and scores in episodes.npz;
     a second sweep
     over an empty root with the published tree launches nothing."""
     recipes = tmp_path / "recipes"
@@ -309,9 +309,12 @@ def test_a_regrouping_process_is_followed_by_one_for_the_rest_and_seeds_publish(
         files = sorted(str(p.relative_to(target)) for p in target.rglob("*") if p.is_file())
         assert files == ["config.yaml", "episodes.npz", "fake/scalars/fps.csv", "summary.json"]
         own = episodes.parse_csv((spec.run_dir(seed) / "episodes.csv").read_text())
-        with np.load(target / "episodes.npz") as published_columns:
-            assert sorted(published_columns) == ["end_step", "score"]
-            assert all(np.array_equal(published_columns[k], own[k]) for k in published_columns)
+        assert all(
+            np.array_equal(mine, theirs)
+            for mine, theirs in zip(
+                (own["end_step"], own["score"]), episodes.read_episodes(target), strict=True
+            )
+        )
     again = dataclasses.replace(spec, root=tmp_path / "elsewhere", published=published)
     assert again.state() == "complete"
     assert (

@@ -5,14 +5,19 @@ steps of its agent when it ended), `score` (the task metric) and `return`. The s
 and returns are float32 values (the env's), written as float64 decimals.
 
 A published run (`sweep.publish_seed`) holds `episodes.npz` instead: what the analysis
-measures, `end_step` and `score` per episode, as arrays (int64, float32), losslessly,
-each LZMA-compressed. The return stays in the run directory under the sweep's root (the
-published CSV log `episode_reward.csv` has its curve): it is most of the bytes (a score
-of 0 or 1 compresses to almost nothing, a return never does) and no result reads it.
-Runs published before 2026-12-17 hold `episodes.csv.gz` (all three columns, gzipped CSV),
-still read here. Any numpy reads the published file:
+measures, per episode, as arrays, losslessly, each LZMA-compressed: `score` (float32)
+and `end_step_delta` (int64: end_step minus the previous episode's, the first one's
+own), whose cumulative sum is `end_step` (an end step itself costs LZMA about a byte per
+episode, its increments, mostly one episode length, almost nothing). The return stays
+in the run directory under the sweep's root (the published CSV log `episode_reward.csv`
+has its curve): it is most of the bytes (a score of 0 or 1 compresses to almost nothing,
+a return never does) and no result reads it. Runs published on 2026-12-17 hold
+`end_step` itself in their npz, and runs published before it `episodes.csv.gz` (all
+three columns, gzipped CSV); both are still read here. Any numpy reads the published
+file:
 
-    columns = np.load("episodes.npz")  # columns["end_step"], columns["score"]
+    columns = np.load("episodes.npz")
+    end_step, score = np.cumsum(columns["end_step_delta"]), columns["score"]
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 COLUMNS = ("end_step", "score", "return")  # of episodes.csv
-PUBLISHED_COLUMNS = ("end_step", "score")
+PUBLISHED_COLUMNS = ("end_step_delta", "score")
 PUBLISHED = "episodes.npz"
 PUBLISHED_BEFORE = "episodes.csv.gz"  # runs published before 2026-12-17
 NAMES = ("episodes.csv", PUBLISHED, PUBLISHED_BEFORE)  # the files that hold a run's episodes
@@ -59,11 +64,13 @@ def parse_csv(text: str) -> dict[str, np.ndarray]:
 
 
 def write_npz(text: str, path: Path) -> None:
-    """An episodes.csv text as `episodes.npz` at `path` (`parse_csv`'s end_step and
-    score, each a .npy member, LZMA-compressed). Deterministic (the same bytes for the same run: no
-    timestamps) and atomic (a reader sees the old file or the new one; a text that does
-    not parse raises before `path` is touched)."""
+    """An episodes.csv text as `episodes.npz` at `path` (`parse_csv`'s end_step as its
+    increments, end_step_delta, and score; each a .npy member, LZMA-compressed).
+    Deterministic (the same bytes for the same run: no timestamps) and atomic (a reader
+    sees the old file or the new one; a text that does not parse raises before `path` is
+    touched)."""
     columns = parse_csv(text)
+    columns["end_step_delta"] = np.diff(columns["end_step"], prepend=0)
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w") as archive:
         for name in PUBLISHED_COLUMNS:
@@ -104,7 +111,11 @@ def read_episodes(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
     path = run_dir / present[0]
     if path.name == PUBLISHED:
         with np.load(path) as columns:
-            end_step, score = columns["end_step"], columns["score"]
+            score = columns["score"]
+            if "end_step" in columns:  # published on 2026-12-17
+                end_step = columns["end_step"]
+            else:
+                end_step = np.cumsum(columns["end_step_delta"])
     else:
         with open(path) if path.suffix == ".csv" else gzip.open(path, "rt") as f:
             header = f.readline().strip().split(",")

@@ -233,7 +233,7 @@ def publish_seed(spec: RunSpec, seed: int, dest: Path) -> Path | None:
 def pack_published(seed_dir: Path) -> None:
     """Make a published seed directory small, in place: its episodes.csv (or the
     episodes.csv.gz an earlier sweep published) becomes episodes.npz
-    (`episodes.write_npz`: end_step and score), and each CSV log keeps one row per
+    (`episodes.write_npz`: end steps and scores), and each CSV log keeps one row per
     `LOG_BIN_STEPS` steps (`thin_log`). Episodes that do not parse raise before anything
     is written; each file is replaced atomically, and the CSV is deleted last, so a
     directory that still holds it has not been packed completely (packing it again
