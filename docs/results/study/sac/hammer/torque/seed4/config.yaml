@@ -3,15 +3,14 @@ task: hammer
 controller: torque
 seed: 4
 seeds:
-- 0
 - 2
 - 4
 profile: released
 released: ''
 paper: ''
-total_frames: 150000
+total_frames: 500000
 output_dir: /work/runs/study/sac/hammer/torque
-resume: true
+resume: false
 num_envs: 1
 frames_per_batch: 1
 utd_ratio: 1
