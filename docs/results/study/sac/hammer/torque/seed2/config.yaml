@@ -3,13 +3,11 @@ task: hammer
 controller: torque
 seed: 2
 seeds:
-- 0
 - 2
-- 4
 profile: released
 released: ''
 paper: ''
-total_frames: 150000
+total_frames: 500000
 output_dir: /work/runs/study/sac/hammer/torque
 resume: true
 num_envs: 1
