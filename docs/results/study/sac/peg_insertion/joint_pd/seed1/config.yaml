@@ -11,9 +11,9 @@ seeds:
 profile: released
 released: ''
 paper: ''
-total_frames: 150000
+total_frames: 500000
 output_dir: /work/runs/study/sac/peg_insertion/joint_pd
-resume: true
+resume: false
 num_envs: 1
 frames_per_batch: 1
 utd_ratio: 1
