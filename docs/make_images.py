@@ -89,6 +89,26 @@ def side_by_side(panels: list[list[list[np.ndarray]]], labels: list[list[str]]) 
     return frames
 
 
+def committed_rows(path: Path) -> dict[str, tuple[list[str], list[str]]]:
+    """policies.md's lines by row title ("PPO, hammering"): its figure lines (with the
+    blank line after each) and its table row; {} if there is no file."""
+    if not path.exists():
+        return {}
+    rows: dict[str, tuple[list[str], list[str]]] = {}
+    for line in path.read_text().splitlines():
+        if line.startswith("![") and "](" in line:
+            title = line[2 : line.index("](")]
+        elif ", three episodes: " in line:
+            title = line.split(", three episodes: ")[0]
+        elif line.startswith("| ") and not line.startswith("| algorithm"):
+            rows.setdefault(line.split(" | ")[0][2:], ([], []))[1].append(line)
+            continue
+        else:
+            continue
+        rows.setdefault(title, ([], []))[0].extend([line, ""])
+    return rows
+
+
 def study_videos(
     root: Path,
     seed: int = 0,
@@ -101,16 +121,22 @@ def study_videos(
     under `root`: its final policies (mean action) on the same `episodes` evaluation
     episodes (evaluation seed 0), side by side, as a GIF (the first episode) and an mp4;
     and policies.md (pasted into the results page): the figures and each policy's mean
-    score over `evaluation` such episodes."""
+    score over `evaluation` such episodes. A row that `root` cannot rebuild (its
+    checkpoints went with another machine) keeps its lines of the existing policies.md."""
     columns = " | ".join(CONTROLLER_LABELS[c] for c in CONTROLLER_ORDER)
     rows = [f"| algorithm, task | {columns} |"]
     rows.append("|---" * (len(CONTROLLER_ORDER) + 1) + "|")
     paths, figures = [], []
+    kept = committed_rows(VIDEOS / "policies.md")
     for algorithm in ALGORITHMS:
         for task in TASKS:
+            title = f"{algorithm.upper()}, {TASK_LABELS[task]}"
             runs = [root / algorithm / task / c / f"seed{seed}" for c in CONTROLLER_ORDER]
             summaries = [run / "summary.json" for run in runs]
             if not all(s.exists() and json.loads(s.read_text())["complete"] for s in summaries):
+                kept_figures, kept_row = kept.get(title, ([], []))
+                figures += kept_figures
+                rows += kept_row
                 continue
             panels, labels, cells = [], [], []
             for controller, run in zip(CONTROLLER_ORDER, runs, strict=True):
@@ -131,13 +157,12 @@ def study_videos(
                     f"{result['mean_score']:.2f} [{low:.2f}, {high:.2f}] "
                     f"at {agent.frames / 1e6:.2f}M"
                 )
-            rows.append(f"| {algorithm.upper()}, {TASK_LABELS[task]} | " + " | ".join(cells) + " |")
+            rows.append(f"| {title} | " + " | ".join(cells) + " |")
             frames = side_by_side(panels, labels)
             first = max(len(panel[0]) for panel in panels)  # the first episode's frames
             name = f"{algorithm}_{task}"
             paths.append(write_gif(VIDEOS / f"{name}.gif", frames[:first]))
             paths.append(write_video(VIDEOS / f"{name}.mp4", frames))
-            title = f"{algorithm.upper()}, {TASK_LABELS[task]}"
             figures += [f"![{title}](study/videos/{name}.gif)", ""]
             figures += [f"{title}, three episodes: [`{name}.mp4`](study/videos/{name}.mp4)", ""]
     note = (

@@ -2,6 +2,7 @@
 committed runs, the results page shows that table, and every one of the 120 runs is
 accounted for: reached the criterion, used its whole budget, or listed as missing."""
 
+import importlib.util
 import json
 import subprocess
 from pathlib import Path
@@ -97,6 +98,23 @@ def test_every_run_is_accounted_for():
     assert {path.suffix for path in files} - {".gif", ".mp4"} <= small
     # the policies' pictures (docs/make_images.py --study): short clips, under 1 MB each
     assert all(p.parent == STUDY / "videos" and p.stat().st_size < 2**20 for p in videos)
+
+
+def test_a_study_root_without_the_checkpoints_keeps_the_committed_video_rows(tmp_path):
+    """docs/make_images.py --study rebuilds only the rows whose seed-0 checkpoints are
+    under its root; the others (their checkpoints went with another machine) keep their
+    committed lines, so a root holding none rewrites policies.md as it is."""
+    spec = importlib.util.spec_from_file_location("make_images", ROOT / "docs" / "make_images.py")
+    make_images = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(make_images)
+    committed = (STUDY / "videos" / "policies.md").read_text()
+    make_images.VIDEOS = tmp_path / "videos"
+    make_images.VIDEOS.mkdir()
+    (make_images.VIDEOS / "policies.md").write_text(committed)
+    assert make_images.study_videos(tmp_path / "empty_root") == [make_images.VIDEOS / "policies.md"]
+    assert (make_images.VIDEOS / "policies.md").read_text() == committed
+    rows = make_images.committed_rows(STUDY / "videos" / "policies.md")
+    assert "PPO, hammering" in rows and len(rows["PPO, hammering"][1]) == 1
 
 
 def test_the_repository_stays_under_50_mb():
