@@ -11,9 +11,9 @@ seeds:
 profile: released
 released: ''
 paper: ''
-total_frames: 150000
+total_frames: 500000
 output_dir: /work/runs/study/sac/peg_insertion/inverse_dynamics
-resume: false
+resume: true
 num_envs: 1
 frames_per_batch: 1
 utd_ratio: 1

@@ -11,7 +11,7 @@ seeds:
 profile: released
 released: ''
 paper: ''
-total_frames: 150000
+total_frames: 500000
 output_dir: /work/runs/study/sac/pushing/impedance
 resume: false
 num_envs: 1
