@@ -121,8 +121,8 @@ def test_the_repository_stays_under_50_mb():
     """Issue 14's limit on the whole history, measured as the pack a clone receives: every
     object reachable from a ref, delta-compressed once. How a checkout happens to store
     them does not count: fetched objects can sit loose, each version a full copy (CI's
-    checkout counted 92 MB; this history stored all loose is 68 MB and packs to 45.6 MB).
-    Results commits are what grow it."""
+    checkout once counted 92 MB for a history that packed to 45.6 MB; with the study
+    complete it packs to 49.6 MB). Results commits are what grow it."""
     if not (ROOT / ".git").exists():
         pytest.skip("not a git checkout")
     pack = subprocess.run(
