@@ -26,9 +26,12 @@ demo: $(STAMP)
 	$(PY) -m torchrl_actionspaces.analysis $(DEMO_ROOT) --out $(DEMO_ROOT)/analysis --compare $(STUDY)
 	@echo "The full comparison (every cell, 5 seeds): docs/results/README.md, runs in $(STUDY)"
 
-# pytest exits 5 when it collects no test: treat that as a failure, not a pass.
+# pytest exits 5 when it collects no test: treat that as a failure, not a pass. The
+# suite runs on TEST_WORKERS processes (pytest-xdist): most of its time is subprocesses
+# importing torch, which a second core halves.
+TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(PY) -m pytest -q; rc=$$?; \
+	$(PY) -m pytest -q -n $(TEST_WORKERS); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing"; exit 1; fi; \
 	exit $$rc
 
