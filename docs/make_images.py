@@ -89,24 +89,23 @@ def side_by_side(panels: list[list[list[np.ndarray]]], labels: list[list[str]]) 
     return frames
 
 
-def committed_rows(path: Path) -> dict[str, tuple[list[str], list[str]]]:
-    """policies.md's lines by row title ("PPO, hammering"): its figure lines (with the
-    blank line after each) and its table row; {} if there is no file."""
+def figure_lines(title: str, name: str) -> list[str]:
+    """policies.md's lines for one row's GIF and mp4 (links relative to docs/results)."""
+    return [
+        f"![{title}](study/videos/{name}.gif)",
+        "",
+        f"{title}, three episodes: [`{name}.mp4`](study/videos/{name}.mp4)",
+        "",
+    ]
+
+
+def committed_rows(path: Path) -> dict[str, str]:
+    """policies.md's table rows by row title ("PPO, hammering"); {} if there is no file."""
     if not path.exists():
         return {}
-    rows: dict[str, tuple[list[str], list[str]]] = {}
-    for line in path.read_text().splitlines():
-        if line.startswith("![") and "](" in line:
-            title = line[2 : line.index("](")]
-        elif ", three episodes: " in line:
-            title = line.split(", three episodes: ")[0]
-        elif line.startswith("| ") and not line.startswith("| algorithm"):
-            rows.setdefault(line.split(" | ")[0][2:], ([], []))[1].append(line)
-            continue
-        else:
-            continue
-        rows.setdefault(title, ([], []))[0].extend([line, ""])
-    return rows
+    lines = path.read_text().splitlines()
+    rows = [line for line in lines if line.startswith("| ") and not line.startswith("| algo")]
+    return {row.split(" | ")[0][2:]: row for row in rows}
 
 
 def study_videos(
@@ -122,7 +121,8 @@ def study_videos(
     episodes (evaluation seed 0), side by side, as a GIF (the first episode) and an mp4;
     and policies.md (pasted into the results page): the figures and each policy's mean
     score over `evaluation` such episodes. A row that `root` cannot rebuild (its
-    checkpoints went with another machine) keeps its lines of the existing policies.md."""
+    checkpoints went with another machine) keeps its table row of the existing policies.md
+    and its figures."""
     columns = " | ".join(CONTROLLER_LABELS[c] for c in CONTROLLER_ORDER)
     rows = [f"| algorithm, task | {columns} |"]
     rows.append("|---" * (len(CONTROLLER_ORDER) + 1) + "|")
@@ -130,13 +130,13 @@ def study_videos(
     kept = committed_rows(VIDEOS / "policies.md")
     for algorithm in ALGORITHMS:
         for task in TASKS:
-            title = f"{algorithm.upper()}, {TASK_LABELS[task]}"
+            title, name = f"{algorithm.upper()}, {TASK_LABELS[task]}", f"{algorithm}_{task}"
             runs = [root / algorithm / task / c / f"seed{seed}" for c in CONTROLLER_ORDER]
             summaries = [run / "summary.json" for run in runs]
             if not all(s.exists() and json.loads(s.read_text())["complete"] for s in summaries):
-                kept_figures, kept_row = kept.get(title, ([], []))
-                figures += kept_figures
-                rows += kept_row
+                if title in kept:
+                    rows.append(kept[title])
+                    figures += figure_lines(title, name)
                 continue
             panels, labels, cells = [], [], []
             for controller, run in zip(CONTROLLER_ORDER, runs, strict=True):
@@ -160,11 +160,9 @@ def study_videos(
             rows.append(f"| {title} | " + " | ".join(cells) + " |")
             frames = side_by_side(panels, labels)
             first = max(len(panel[0]) for panel in panels)  # the first episode's frames
-            name = f"{algorithm}_{task}"
             paths.append(write_gif(VIDEOS / f"{name}.gif", frames[:first]))
             paths.append(write_video(VIDEOS / f"{name}.mp4", frames))
-            figures += [f"![{title}](study/videos/{name}.gif)", ""]
-            figures += [f"{title}, three episodes: [`{name}.mp4`](study/videos/{name}.mp4)", ""]
+            figures += figure_lines(title, name)
     note = (
         f"Seed {seed}'s final policy in each cell (stopped at the criterion, or at its "
         f"budget): mean task score over {evaluation} evaluation episodes with the mean "

@@ -114,7 +114,8 @@ def test_a_study_root_without_the_checkpoints_keeps_the_committed_video_rows(tmp
     assert make_images.study_videos(tmp_path / "empty_root") == [make_images.VIDEOS / "policies.md"]
     assert (make_images.VIDEOS / "policies.md").read_text() == committed
     rows = make_images.committed_rows(STUDY / "videos" / "policies.md")
-    assert "PPO, hammering" in rows and len(rows["PPO, hammering"][1]) == 1
+    assert rows["PPO, hammering"].startswith("| PPO, hammering | 1.00 ")
+    assert len(rows) == committed.count("\n| ") - 1  # the table's rows, not its header
 
 
 def test_the_repository_stays_under_50_mb():
