@@ -10,7 +10,7 @@
 # skips seeds complete under ROOT or published under PUBLISH and publishes each seed that
 # completes.
 #
-# Rows and the rule that fixed them, written before any of them ran (2026-12-20, 00:55
+# Rows and the rule that fixed them, written before any of them ran (2026-12-20, 00:13
 # UTC), from the open-loop planner of README.md ("The reward's optimum"):
 # - push_weight: the block-position weight of the reward raised from 10 to 20, the
 #   smallest of 10, 20, 30 whose best-found open-loop return (CEM, impedance) scores the
@@ -18,6 +18,12 @@
 #   -1.742 at 1.00).
 # - push_obs_weight: push_weight with the paper's 26-number observation (the ablation's
 #   push_observation row is the observation alone).
+# - push_obs_ent0 (added 2026-12-20, 00:36 UTC, after push_weight's impedance seeds
+#   stood at 0.65-0.71 at 0.82M and push_obs_weight's at 0.80 (seed 0, at 0.20M) and
+#   0.69): the paper's observation with PPO's entropy coefficient 0 instead of 0.01. The
+#   first study's PPO pushing policies grew their exploration std to 1.1-2.0 and their
+#   mean action scored up to 0.18 above their samples; the criterion counts the sampled
+#   training episodes.
 set -euo pipefail
 ROOT=${ROOT:-runs/pushing}
 PUBLISH=${PUBLISH:-docs/results/pushing/runs}
@@ -29,5 +35,6 @@ row() { sweep --root "$ROOT/$1" --publish "$PUBLISH/$1" --tasks pushing --algori
 case "${1:-all}" in
     push_weight|all) row push_weight "env_settings.reward_weights=[20.0,1.0,1.0,0.01]" ;;&
     push_obs_weight|all) row push_obs_weight paper=pushing_observation \
-        "env_settings.reward_weights=[20.0,1.0,1.0,0.01]" ;;
+        "env_settings.reward_weights=[20.0,1.0,1.0,0.01]" ;;&
+    push_obs_ent0|all) row push_obs_ent0 paper=pushing_observation ent_coef=0.0 ;;
 esac
