@@ -31,6 +31,8 @@ env_settings: {}           # task env settings
 
 window: 100                # episodes in the rolling score
 criterion: 0.8             # success criterion on the rolling score
+also_windows: []           # more windows whose steps to criterion summary.json records
+                           # (e.g. [500]); stop_at_criterion then waits for all of them
 stop_at_criterion: false   # an agent stops (summary written) once it reaches the criterion
 exit_on_agent_stop: false  # with stop_at_criterion: then checkpoint the others and exit (the
                            # sweep resumes them as fewer agents, which is cheaper)

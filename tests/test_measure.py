@@ -40,3 +40,39 @@ def test_tracker_orders_episode_ends_across_envs_and_time():
     clone = EpisodeTracker()
     clone.load_state_dict(tracker.state_dict())
     assert clone.rolling == tracker.rolling and clone.steps_to_criterion == 110
+
+
+def _episode_batch(scores: list[float]) -> TensorDict:
+    """One env whose every step ends an episode with the given scores."""
+    n = len(scores)
+    return TensorDict(
+        {
+            "next": {
+                "done": torch.ones(n, 1, dtype=torch.bool),
+                "metric": torch.tensor(scores).reshape(n, 1),
+            }
+        },
+        batch_size=[n],
+    )
+
+
+def test_tracker_also_windows_match_the_offline_measurement_and_survive_a_reload():
+    """A tracker with also_windows=(50,) fed a rising score sequence in batches of 7
+    gives, per window, what `steps_to_criterion` computes on the whole sequence; the
+    longer window reaches later, `reached_all` only once both have; a tracker reloaded
+    from its state_dict midway continues to the same answers."""
+    rng = np.random.default_rng(0)
+    scores = np.clip(np.linspace(0.0, 1.2, 400) + rng.normal(0, 0.2, 400), 0, 1).tolist()
+    steps = np.arange(1, 401)
+    expected = {w: steps_to_criterion(steps, scores, window=w) for w in (10, 50)}
+    assert expected[10] < expected[50]
+    tracker = EpisodeTracker(10, 0.8, also_windows=(50,))
+    for start in range(0, 400, 7):
+        if start == 203 - 203 % 7:
+            state = tracker.state_dict()
+            tracker = EpisodeTracker(10, 0.8, also_windows=(50,))
+            tracker.load_state_dict(state)
+        tracker.update(_episode_batch(scores[start : start + 7]), start)
+        done = tracker.end_steps[-1]
+        assert tracker.reached_all == (done >= expected[50])
+    assert tracker.steps_by_window() == {"10": expected[10], "50": expected[50]}

@@ -44,13 +44,19 @@ def steps_to_criterion(
 
 
 class EpisodeTracker:
-    """Collects finished episodes from collected batches and tracks the measurement."""
+    """Collects finished episodes from collected batches and tracks the measurement:
+    steps to criterion over `window` episodes, and over each of `also_windows`."""
 
-    def __init__(self, window: int = 100, criterion: float = 0.8) -> None:
-        if window < 1:
-            raise InputError(f"window must be positive, got {window}")
+    def __init__(
+        self, window: int = 100, criterion: float = 0.8, also_windows: tuple[int, ...] = ()
+    ) -> None:
+        if window < 1 or any(w < 1 for w in also_windows):
+            raise InputError(f"windows must be positive, got {window} and {list(also_windows)}")
         self.window = window
         self.criterion = criterion
+        self.also_windows = tuple(int(w) for w in also_windows if int(w) != window)
+        self._also_recent = {w: deque(maxlen=w) for w in self.also_windows}
+        self.also_reached: dict[int, int | None] = dict.fromkeys(self.also_windows)
         self.end_steps: list[int] = []
         self.scores: list[float] = []
         self.returns: list[float] = []
@@ -87,6 +93,11 @@ class EpisodeTracker:
             if self.steps_to_criterion is None and self.rolling is not None:
                 if self.rolling >= self.criterion - 1e-12:
                     self.steps_to_criterion = step
+            for w, recent in self._also_recent.items():
+                recent.append(score)
+                if self.also_reached[w] is None and len(recent) == w:
+                    if float(np.mean(recent)) >= self.criterion - 1e-12:
+                        self.also_reached[w] = step
             finished.append((step, score, ret))
         return finished
 
@@ -97,6 +108,19 @@ class EpisodeTracker:
             return None
         return float(np.mean(self._recent))
 
+    @property
+    def reached_all(self) -> bool:
+        """The criterion reached over `window` and every one of `also_windows`."""
+        reached = [self.steps_to_criterion, *self.also_reached.values()]
+        return all(r is not None for r in reached)
+
+    def steps_by_window(self) -> dict[str, int | None]:
+        """{str(window): steps to criterion} for `window` and each of `also_windows`."""
+        return {
+            str(self.window): self.steps_to_criterion,
+            **{str(w): r for w, r in self.also_reached.items()},
+        }
+
     def state_dict(self) -> dict:
         return {
             "window": self.window,
@@ -106,13 +130,17 @@ class EpisodeTracker:
             "returns": list(self.returns),
             "unstable": self.unstable,
             "steps_to_criterion": self.steps_to_criterion,
+            "also_reached": dict(self.also_reached),
         }
 
     def load_state_dict(self, state: dict) -> None:
-        self.__init__(state["window"], state["criterion"])
+        self.__init__(state["window"], state["criterion"], tuple(state.get("also_reached", {})))
         self.end_steps = list(state["end_steps"])
         self.scores = list(state["scores"])
         self.returns = list(state["returns"])
         self.unstable = state["unstable"]
         self.steps_to_criterion = state["steps_to_criterion"]
         self._recent.extend(self.scores[-self.window :])
+        self.also_reached.update(state.get("also_reached", {}))
+        for w, recent in self._also_recent.items():
+            recent.extend(self.scores[-w:])

@@ -288,7 +288,8 @@ class AgentRuns:
             self.loggers.append(
                 make_logger(cfg["logger"]["backend"], seed_dir, name, cfg["logger"]["project"])
             )
-        self.trackers = [EpisodeTracker(cfg["window"], cfg["criterion"]) for _ in self.seeds]
+        also = tuple(cfg.get("also_windows") or ())
+        self.trackers = [EpisodeTracker(cfg["window"], cfg["criterion"], also) for _ in self.seeds]
         self.frames = 0  # environment steps per agent
         self.finished = [False] * self.num_agents  # summary written, no more bookkeeping
         self.summaries: list[dict | None] = [None] * self.num_agents
@@ -430,7 +431,7 @@ class AgentRuns:
                     if tracker.rolling is not None:
                         scalars["rolling_score"] = tracker.rolling
                     self.log(scalars, k, step=self.frames + steps)
-                if self.cfg["stop_at_criterion"] and tracker.steps_to_criterion is not None:
+                if self.cfg["stop_at_criterion"] and tracker.reached_all:
                     reached.append(k)
         self.frames += steps
         bar = self.progress()
@@ -497,6 +498,7 @@ class AgentRuns:
                 "final_rolling_metric": tracker.rolling,
                 "window": tracker.window,
                 "criterion": tracker.criterion,
+                "steps_to_criterion_by_window": tracker.steps_by_window(),
                 "episodes": len(tracker.scores),
                 "unstable_episodes": tracker.unstable,
                 "wall_time_s": round(self.wall_time_s, 2),
