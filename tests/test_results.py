@@ -118,8 +118,9 @@ def test_a_study_root_without_the_checkpoints_keeps_the_committed_video_rows(tmp
     assert len(rows) == committed.count("\n| ") - 1  # the table's rows, not its header
 
 
-def test_the_repository_stays_under_50_mb():
-    """Issue 14's limit on the whole history, measured as the pack a clone receives: every
+def test_the_repository_stays_under_64_mb():
+    """The limit on the whole history (64 MB: the first study's 49.6 MB plus a budget of
+    5 MB per further study), measured as the pack a clone receives: every
     object reachable from a ref, delta-compressed once. How a checkout happens to store
     them does not count: fetched objects can sit loose, each version a full copy (CI's
     checkout once counted 92 MB for a history that packed to 45.6 MB; with the study
@@ -133,4 +134,4 @@ def test_the_repository_stays_under_50_mb():
         check=True,
     ).stdout
     size_mb = len(pack) / 1e6
-    assert 0 < size_mb < 50, f"{size_mb:.1f} MB"
+    assert 0 < size_mb < 64, f"{size_mb:.1f} MB"

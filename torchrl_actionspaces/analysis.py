@@ -32,7 +32,7 @@ from PIL import Image
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from torchrl_actionspaces import episodes  # noqa: E402
+from torchrl_actionspaces import compact, episodes  # noqa: E402
 from torchrl_actionspaces.cli import run_cli  # noqa: E402
 from torchrl_actionspaces.config import parse_seeds  # noqa: E402
 from torchrl_actionspaces.defaults import ALGORITHMS  # noqa: E402
@@ -83,6 +83,7 @@ class RunResult:
     steps_to_criterion: int | None
     wall_time_s: float | None = None  # of the processes that trained it (from its summary)
     unstable_episodes: int | None = None  # episodes ended by a MuJoCo divergence
+    curves: dict = field(default_factory=dict)  # compact record: {window: curve}
 
     @property
     def key(self) -> tuple[str, str, str, int]:
@@ -93,7 +94,10 @@ class RunResult:
         return f"{self.algorithm}/{self.task}/{self.controller}/seed{self.seed}"
 
     def rolling(self) -> tuple[np.ndarray, np.ndarray]:
-        """(end step, mean score of the last `window` episodes), from the first full window."""
+        """(end step, mean score of the last `window` episodes), from the first full window
+        (a compact record's thinned curve when the run has no episodes here)."""
+        if not len(self.scores) and self.window in self.curves:
+            return self.curves[self.window]
         if len(self.scores) < self.window:
             return np.empty(0), np.empty(0)
         cumulative = np.concatenate([[0.0], np.cumsum(self.scores)])
@@ -101,8 +105,11 @@ class RunResult:
         return self.end_steps[self.window - 1 :], rolling
 
 
-def load_run(run_dir: Path) -> RunResult:
-    """A run from its summary.json, or (still running or killed) config.yaml + its episodes."""
+def load_run(run_dir: Path, window: int | None = None) -> RunResult:
+    """A run from its summary.json, or (still running or killed) config.yaml + its episodes;
+    a compact record (`compact.py`) from its summary and curve. `window`: measure over that
+    many episodes instead of the run's own window (from the episodes, or the summary's
+    `steps_to_criterion_by_window`)."""
     end_steps, scores = episodes.read_episodes(run_dir)
     summary_path = run_dir / "summary.json"
     if summary_path.exists():
@@ -117,12 +124,16 @@ def load_run(run_dir: Path) -> RunResult:
             complete=False,
             steps_to_criterion=None,
         )
-    window, criterion = int(info.get("window", 100)), float(info.get("criterion", 0.8))
-    reached = (
-        steps_to_criterion(end_steps, scores, window=window, criterion=criterion)
-        if len(scores)
-        else info["steps_to_criterion"]
-    )
+    criterion = float(info.get("criterion", 0.8))
+    own = int(info.get("window", 100))
+    window = own if window is None else window
+    by_window = info.get("steps_to_criterion_by_window") or {str(own): info["steps_to_criterion"]}
+    if len(scores):
+        reached = steps_to_criterion(end_steps, scores, window=window, criterion=criterion)
+    elif str(window) in by_window:
+        reached = by_window[str(window)]
+    else:
+        raise ValueError(f"{shown(run_dir)} has no episodes and no measurement over {window}")
     return RunResult(
         path=run_dir,
         algorithm=info["algorithm"],
@@ -139,6 +150,7 @@ def load_run(run_dir: Path) -> RunResult:
         steps_to_criterion=reached,
         wall_time_s=info.get("wall_time_s"),
         unstable_episodes=info.get("unstable_episodes"),
+        curves=compact.read_curve(run_dir),
     )
 
 
@@ -151,9 +163,9 @@ def shown(path: Path) -> str:
         return str(path)
 
 
-def find_runs(paths: list[Path]) -> tuple[list[RunResult], list[str]]:
+def find_runs(paths: list[Path], window: int | None = None) -> tuple[list[RunResult], list[str]]:
     """Every run directory (one holding summary.json or episodes.csv) under `paths`, and a
-    note for each that could not be read."""
+    note for each that could not be read; `window` as for `load_run`."""
     dirs: set[Path] = set()
     for path in paths:
         if not path.exists():
@@ -163,7 +175,7 @@ def find_runs(paths: list[Path]) -> tuple[list[RunResult], list[str]]:
     runs, unreadable = [], []
     for run_dir in sorted(dirs):
         try:
-            runs.append(load_run(run_dir))
+            runs.append(load_run(run_dir, window))
         except (OSError, KeyError, ValueError, yaml.YAMLError) as error:
             unreadable.append(
                 f"unreadable, ignored: {shown(run_dir)} ({type(error).__name__}: {error})"
@@ -489,13 +501,15 @@ def analyze(
     seeds: list[int] | None = None,
     bootstrap_seed: int = 0,
     figures: bool = True,
+    window: int | None = None,
 ) -> Table:
     """Find the runs under `paths`, write table.md, table.tex, curves.png, curves.pdf,
     and the view across tasks: aggregate.md, profiles.png, profiles.pdf (the figures
-    only with `figures`)."""
+    only with `figures`); `window`: the criterion over that many episodes instead of
+    each run's own window."""
     from torchrl_actionspaces.aggregate import aggregate_markdown, plot_profiles
 
-    runs, unreadable = find_runs(paths)
+    runs, unreadable = find_runs(paths, window)
     table = make_table(
         runs, algorithms, tasks, controllers, seeds, bootstrap_seed=bootstrap_seed, notes=unreadable
     )
@@ -527,6 +541,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bootstrap-seed", type=int, default=0)
     parser.add_argument("--no-figures", action="store_true", help="write the tables only")
     parser.add_argument(
+        "--window",
+        type=int,
+        help="the criterion over this many episodes (default: each run's own window; a "
+        "compact record must have measured it: the recipes' also_windows)",
+    )
+    parser.add_argument(
         "--compare",
         type=Path,
         metavar="DIR",
@@ -544,6 +564,7 @@ def main(argv: list[str] | None = None) -> int:
             parse_seeds(args.seeds) if args.seeds else None,
             args.bootstrap_seed,
             figures=not args.no_figures,
+            window=args.window,
         )
         reference = args.compare and make_table(  # the same cells, where they are committed
             find_runs([args.compare])[0], table.algorithms, table.tasks, table.controllers

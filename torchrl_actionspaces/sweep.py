@@ -46,6 +46,7 @@ import submitit
 
 from torchrl_actionspaces import episodes
 from torchrl_actionspaces.cli import run_cli
+from torchrl_actionspaces.compact import compact_published
 from torchrl_actionspaces.config import load_config, parse_seeds, parse_value
 from torchrl_actionspaces.defaults import ALGORITHMS
 from torchrl_actionspaces.envs import TASKS
@@ -210,11 +211,12 @@ class RunSpec:
 LOG_BIN_STEPS = 10_000  # a published CSV log keeps one row per this many steps
 
 
-def publish_seed(spec: RunSpec, seed: int, dest: Path) -> Path | None:
+def publish_seed(spec: RunSpec, seed: int, dest: Path, compact: bool = False) -> Path | None:
     """Copy a complete seed's small files into `dest` (same layout as the root): its
     config.yaml, summary.json, CSV logs and episodes.csv, then `pack_published` them;
-    no checkpoints, no replay buffer. Returns the published directory, or None when the
-    seed is not complete."""
+    no checkpoints, no replay buffer; with `compact`, then its compact record
+    (`compact.compact_published`: summary, config and a thinned curve). Returns the
+    published directory, or None when the seed is not complete."""
     source = spec.run_dir(seed)
     if seed_state(source, spec.total_frames) != "complete":  # not run here, or not done
         return None
@@ -227,6 +229,8 @@ def publish_seed(spec: RunSpec, seed: int, dest: Path) -> Path | None:
     for scalars in source.glob("*/scalars"):  # the CSV logger's <exp_name>/scalars/*.csv
         shutil.copytree(scalars, target / scalars.relative_to(source))
     pack_published(target)
+    if compact:
+        compact_published(target)
     return target
 
 
@@ -415,11 +419,16 @@ def stop(processes: list[subprocess.Popen], grace_s: float = STOP_GRACE_S) -> No
 
 
 def launch_local(
-    specs: list[RunSpec], jobs: int, poll_s: float = 0.5, publish: Path | None = None
+    specs: list[RunSpec],
+    jobs: int,
+    poll_s: float = 0.5,
+    publish: Path | None = None,
+    compact: bool = False,
 ) -> dict[str, int]:
     """Run `specs` as subprocesses, `jobs` at a time; return each run's exit code by name.
     A process that exits to regroup is followed at once by one for the seeds it left;
-    seeds that complete are copied into `publish` (see `publish_seed`) when given.
+    seeds that complete are copied into `publish` (see `publish_seed`, `compact`) when
+    given.
 
     Each run gets its own session, so a Ctrl-C reaches only this launcher, which then
     stops every running run (checkpoint and exit, resumable by the next sweep)."""
@@ -453,7 +462,7 @@ def launch_local(
                     if publish is not None:
                         for seed in spec.seeds:
                             try:  # one seed that cannot be copied must not stop the others
-                                publish_seed(spec, seed, publish)
+                                publish_seed(spec, seed, publish, compact)
                             except (OSError, ValueError) as error:
                                 print(f"could not publish {name} seed {seed}: {error}", flush=True)
     finally:
@@ -581,6 +590,12 @@ def main(argv: list[str] | None = None) -> int:
         help="copy each seed that completes into DIR (no checkpoints; episodes.csv "
         "as episodes.npz), and count seeds complete there as complete",
     )
+    parser.add_argument(
+        "--compact",
+        action="store_true",
+        help="publish compact records (summary, config, a thinned curve: a few KB per "
+        "seed; the episodes stay under --root)",
+    )
     parser.add_argument("--dry-run", action="store_true", help="only print the plan")
     parser.add_argument(
         "--write-commands", type=Path, metavar="FILE", help="write the commands, launch nothing"
@@ -647,7 +662,7 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, interrupt)
     try:
-        codes = launch_local(todo, args.jobs, publish=args.publish)
+        codes = launch_local(todo, args.jobs, publish=args.publish, compact=args.compact)
     except KeyboardInterrupt:
         return 130
     failed = [name for name, code in codes.items() if code != 0]
