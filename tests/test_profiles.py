@@ -15,8 +15,13 @@ from torchrl_actionspaces.envs import TASKS, HammerEnv, PegInsertionEnv, Pushing
 from torchrl_actionspaces.envs.peg_insertion import site_pose_ik
 from torchrl_actionspaces.envs.pushing import INITIAL_Q, PEG_DOWN
 from torchrl_actionspaces.make import make_env, make_training_env
-from torchrl_actionspaces.profiles import DIFFERENCES, difference_values, profile_overrides
-from torchrl_actionspaces.robot import TORQUE_LIMIT_NM, robot_model
+from torchrl_actionspaces.profiles import (
+    CORRECTIONS,
+    DIFFERENCES,
+    difference_values,
+    profile_overrides,
+)
+from torchrl_actionspaces.robot import JOINT_LIMIT_RAD, TORQUE_LIMIT_NM, robot_model, subtree_mass
 from torchrl_actionspaces.rotations import mat_to_rotvec, rotvec_to_mat
 from torchrl_actionspaces.transforms import (
     CONTROLLERS,
@@ -476,3 +481,46 @@ def test_profile_markdown_lists_each_cells_settings():
         "- ppo/pushing/impedance: nothing",
         "- sac/pushing/impedance: nothing",
     ]
+
+
+def _get(cfg: dict, key: str):
+    for part in key.split("."):
+        cfg = cfg[part]
+    return cfg
+
+
+@pytest.mark.parametrize("task, controller, algorithm", CELLS)
+def test_reproduction_is_released_plus_its_corrections(task, controller, algorithm):
+    """profile=reproduction resolves, cell by cell, to profile=released with the rows of
+    CORRECTIONS that apply to the cell on top: every corrected key has the correction's
+    value, every other key the released profile's."""
+    released = resolved(task, controller, algorithm, "profile=released")
+    reproduction = resolved(task, controller, algorithm, "profile=reproduction")
+    corrected = {}
+    for correction in CORRECTIONS.values():
+        corrected.update(correction.values(task, controller, algorithm) or {})
+    assert corrected["also_windows"] == [500]
+    assert ("env_settings.observation" in corrected) == (task == "pushing")
+    for key, value in corrected.items():
+        assert _get(reproduction, key) == value, key
+    for key in profile_overrides("released", task, controller, algorithm):
+        if key not in corrected:
+            assert _get(reproduction, key) == _get(released, key), key
+
+
+def test_reproduction_sac_peg_bounds_give_the_authors_torques_and_setpoints():
+    """SAC peg insertion, profile=reproduction (gravity off): one step of the full-scale
+    torque action applies 4.5 N m at joint 1 (the authors' SAC peg file: Box 300 / 10 x
+    0.015 at 10 N m per unit) and m_s / m_s1 of it at the others; the inverse-dynamics
+    bound is 0.09 of each joint's half range (scale 1 rad, so the setpoint's reach)."""
+    cfg = resolved("peg_insertion", "torque", "sac", "profile=reproduction")
+    env = make_training_env(cfg, "sac")
+    td = env.reset()
+    td["action"] = env.action_spec.space.high.expand(1, 7).clone()
+    env.step(td)
+    applied = env.base_env._ctrl[0, :7]
+    m_s = subtree_mass(robot_model("peg", gravity=False))
+    np.testing.assert_allclose(applied, 4.5 * m_s / m_s[0], rtol=1e-4)
+    cfg = resolved("peg_insertion", "inverse_dynamics", "sac", "profile=reproduction")
+    high = make_training_env(cfg, "sac").action_spec.space.high.numpy()
+    np.testing.assert_allclose(high[0], 0.09 * JOINT_LIMIT_RAD, rtol=1e-4)  # 5 decimals

@@ -25,6 +25,12 @@ controller of a task), the pushing SAC reward scale and budget of the one releas
 pushing SAC config (joint PD), and the project's SAC budget on peg insertion (no
 released figure). `RELEASED_CONFIGS` lists the cells that have a config.
 
+`profile=reproduction` is `released` plus `CORRECTIONS`: the changes that the evidence
+of the first study, its ablation and the pushing diagnosis supports for reaching what
+the paper reached, each with its reason and source. Each row was written down before
+any 5-seed run of a cell it applies to, and is frozen from then on (a changed setting
+is a new, labelled row).
+
 The later action spaces (`osc`, `variable_impedance`) have no released values: the
 released code had neither. `profile=released` gives them the rows that belong to the
 task and algorithm (learning rate, observation, physics, budget) and nothing of a
@@ -38,8 +44,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.robot import JOINT_LIMIT_RAD
 
-PROFILES = ("paper", "released")
+PROFILES = ("paper", "released", "reproduction")
 Overrides = dict[str, Any]
 Cell = tuple[str, str, str]  # task, controller, algorithm
 
@@ -316,6 +323,89 @@ DIFFERENCES: dict[str, Difference] = {
 }
 
 
+@dataclass(frozen=True)
+class Correction:
+    """One row of `profile=reproduction` beyond `released`: `values(cell)` gives its
+    config overrides for a cell, or None where it does not apply."""
+
+    item: str
+    value: str
+    reason: str
+    source: str
+    values: Callable[[str, str, str], Overrides | None]
+
+
+def _pushing_observation(task: str, controller: str, algorithm: str) -> Overrides | None:
+    return {"env_settings.observation": "full"} if task == "pushing" else None
+
+
+def _sac_hammer_joint_pd_bound(task: str, controller: str, algorithm: str) -> Overrides | None:
+    if (task, controller, algorithm) != ("hammer", "joint_pd", "sac"):
+        return None
+    return {"controller_settings.bound": [round(float(x), 5) for x in JOINT_LIMIT_RAD]}
+
+
+# The authors' SAC peg-insertion files of e9966b4 ("good SAC Peg files", 2019-02-12):
+# RelativeInverseDynamicsController action_limit 0.09 (Box 0.09 x half range, scale 1,
+# kp_id 1); SACTorqueController action_limit 0.015 with action_scaling 10: Box
+# 300 / 10 x 0.015 = 0.45, u = 10 (m_s / m_s1) a, so 4.5 N m at joint 1.
+PEG_SAC_ID_BOUND_FRACTION = 0.09
+PEG_SAC_TORQUE_JOINT1_NM = 4.5
+
+
+def _sac_peg_bounds(task: str, controller: str, algorithm: str) -> Overrides | None:
+    if (task, algorithm) != ("peg_insertion", "sac"):
+        return None
+    if controller == "inverse_dynamics":
+        bound = PEG_SAC_ID_BOUND_FRACTION * JOINT_LIMIT_RAD
+        return {"controller_settings.bound": [round(float(x), 5) for x in bound]}
+    if controller == "torque":
+        return {"controller_settings.bound": round(PEG_SAC_TORQUE_JOINT1_NM / 2.2, 5)}
+    return None
+
+
+def _window_500(task: str, controller: str, algorithm: str) -> Overrides:
+    return {"also_windows": [500]}
+
+
+CORRECTIONS: dict[str, Correction] = {
+    "pushing_observation": Correction(
+        "pushing observation",
+        "the paper's 26 numbers (joints, block pose relative to the peg tip, tip velocity)",
+        "the released 6 numbers are a bug (line 172 overwrites the observation it built), "
+        "and with them the policy cannot see the block: it pushes blind",
+        "pushing_env.py:151-185; the paper's section III",
+        _pushing_observation,
+    ),
+    "sac_hammer_joint_pd_bound": Correction(
+        "SAC action bound of joint PD on hammering",
+        "the full joint half range (dq up to 0.4 half range)",
+        "the released 0.2 half range moves an untrained tool 17 mm per step against "
+        "72-111 mm for the other controllers; with the full half range the ablation's "
+        "sac_jpd_box row learned at torque's pace (0.08M on one seed), as in the paper",
+        "working_SAC/hammer/PDHammer:SAC.json action_limit 0.08; docs/results/ablation",
+        _sac_hammer_joint_pd_bound,
+    ),
+    "sac_peg_bounds": Correction(
+        "SAC action bounds on peg insertion (inverse dynamics, torque)",
+        "inverse dynamics 0.09 x joint half range; torque 4.5 N m at joint 1 (bound 2.045)",
+        "no released SAC peg config; the released run borrowed hammering's Box (3 x half "
+        "range, which spreads an untrained tool over 752 mm; torque's 785 mm); the "
+        "authors' own SAC peg files give these, at the same 10 Hz policy rate",
+        "e9966b4:examples/param_files/{InverseDynamics,Torque}PegInsertion:SAC.json",
+        _sac_peg_bounds,
+    ),
+    "window_500": Correction(
+        "also measure the criterion over 500 episodes",
+        "summary.json records steps to criterion over 100 and 500 episodes; a seed stops "
+        "once both are reached",
+        "the released plot scripts smooth pushing and insertion over 500 episodes",
+        "plotting/plot_results_pushing.py, plot_results_insertion.py (window=500)",
+        _window_500,
+    ),
+}
+
+
 def check_profile(profile: str, released: Iterable[str] = (), paper: Iterable[str] = ()) -> None:
     """Raise InputError for an unknown profile or difference name, or a name in both."""
     if profile not in PROFILES:
@@ -357,13 +447,16 @@ def profile_overrides(
     """
     released, paper = tuple(released), tuple(paper)
     check_profile(profile, released, paper)
-    rows = DIFFERENCES if profile == "released" else {}
+    rows = DIFFERENCES if profile in ("released", "reproduction") else {}
     out: Overrides = {}
     for name in [*rows, *released]:
         if name not in paper:
             out.update(difference_values(name, task, controller, algorithm)[1])
     for name in paper:
         out.update(difference_values(name, task, controller, algorithm)[0])
+    if profile == "reproduction":
+        for correction in CORRECTIONS.values():
+            out.update(correction.values(task, controller, algorithm) or {})
     return out
 
 
