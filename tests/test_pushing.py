@@ -1,5 +1,8 @@
 """The pushing task (SPEC 4.3): scene, start, block physics, observation, reward, metric."""
 
+import json
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -7,10 +10,14 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
+from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.envs import PushingEnv
 from torchrl_actionspaces.envs.peg_insertion import site_pose_ik
 from torchrl_actionspaces.envs.pushing import INITIAL_Q
+from torchrl_actionspaces.make import make_training_env
 from torchrl_actionspaces.robot import robot_model
+
+ROOT = Path(__file__).resolve().parents[1]
 
 TARGET_POS = np.array([0.7, 0.1, 1.2])
 TARGET_QUAT = np.array([np.cos(np.pi / 8), 0.0, 0.0, np.sin(np.pi / 8)])  # +45 deg yaw
@@ -206,3 +213,40 @@ def test_observation_and_reward_on_a_hand_set_state():
     np.testing.assert_allclose(obs[17:20], rel_rotvec, atol=1e-6)
     assert np.degrees(alpha) > 10 and np.linalg.norm(dtheta) > 0.4
     assert out["reward"].item() == pytest.approx(expected, rel=1e-5)
+
+
+PLANS = ROOT / "docs" / "results" / "pushing"
+
+
+def _replay(plan: dict, overrides: list[str]) -> tuple[float, float]:
+    """(return, score) of one episode of `plan`'s actions on the PPO training env the
+    planner ran (`overrides`: pushing, impedance, profile=released), one world."""
+    overrides = [o for o in overrides if not o.startswith("num_envs=")]
+    cfg = load_config(ROOT / "recipes" / "ppo.yaml", [*overrides, "num_envs=1"], algorithm="ppo")
+    env = make_training_env(cfg, "ppo")
+    total, td = 0.0, env.reset()
+    low, high = env.action_spec.space.low, env.action_spec.space.high
+    for action in plan["actions"]:
+        td["action"] = torch.tensor([action], dtype=torch.float32).clamp(low, high)
+        td = env.step(td)
+        total += td["next", "reward"].item()
+        td = td["next"]
+    return total, td["metric"].item()
+
+
+def test_a_planned_push_through_the_impedance_transform_solves_the_task():
+    """The task is solvable in one 2 s episode through this project's own impedance
+    controller: the open-loop plan that `docs/pushing_planner.py` found for the score
+    (released profile, PPO bounds) ends with the block within 2 cm of the target (score
+    >= 0.8). The plan found for the released return instead scores below the criterion
+    with a higher return: the released reward ranks the solving push below it. Each
+    replay gives the numbers the plan file records (float32 rewards: 1e-4)."""
+    record = json.loads((PLANS / "plans_impedance.json").read_text())
+    plans = record["plans"]
+    replayed = {name: _replay(plans[name], record["overrides"]) for name in ("metric", "return")}
+    for name, (total, score) in replayed.items():
+        assert total == pytest.approx(plans[name]["return"], abs=1e-4)
+        assert score == pytest.approx(plans[name]["score"], abs=1e-4)
+    assert replayed["metric"][1] >= 0.8
+    assert replayed["return"][1] < 0.8
+    assert replayed["return"][0] > replayed["metric"][0]
