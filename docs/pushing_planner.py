@@ -16,8 +16,9 @@ towards them (smoothing 0.7). Three plans per configuration, each from the same 
 
 The env is the PPO recipe's training env for the cell (`profile=released` and its action
 bounds by default; extra `key=value` overrides as for the recipe). Writes
-`docs/results/pushing/plans_<controller><suffix>.json` (each plan's actions, score and
-return) and prints one line per plan. CPU: about 45 s per 80 iterations of 128 worlds
+`docs/results/pushing/plans_<controller><suffix>.json` (each plan's actions, score,
+return and where it leaves the block: dp = p_block - p_target, |dtheta|) and prints one
+line per plan. CPU: about 45 s per 80 iterations of 128 worlds
 on one core.
 """
 
@@ -115,12 +116,20 @@ def main() -> None:
         actions = np.round(actions, 5)  # as written, so the file replays to these numbers
         batch = np.repeat(actions[None], env.batch_size[0], axis=0)
         total, score = episode(env, batch)
+        dp, dtheta = env.base_env.block_error()
         record["plans"][name] = {
             "return": round(float(total[0]), 4),
             "score": round(float(score[0]), 4),
+            "final_dp_cm": np.round(100 * dp[0], 2).tolist(),
+            "final_dtheta_deg": round(float(np.degrees(np.linalg.norm(dtheta[0]))), 1),
             "actions": actions.tolist(),
         }
-        print(f"{args.controller} {name:>18}: return {total[0]:.3f}, score {score[0]:.3f}")
+        plan = record["plans"][name]
+        print(
+            f"{args.controller} {name:>18}: return {plan['return']:.3f}, score "
+            f"{plan['score']:.3f}, dp {plan['final_dp_cm']} cm, |dtheta| "
+            f"{plan['final_dtheta_deg']} deg"
+        )
     OUT.mkdir(parents=True, exist_ok=True)
     path = OUT / f"plans_{args.controller}{args.suffix}.json"
     path.write_text(json.dumps(record, indent=1) + "\n")

@@ -24,6 +24,12 @@
 #   first study's PPO pushing policies grew their exploration std to 1.1-2.0 and their
 #   mean action scored up to 0.18 above their samples; the criterion counts the sampled
 #   training episodes.
+# Rule for the reproduction profile, fixed 2026-12-20, 00:59 UTC, before push_obs_weight's
+# inverse-dynamics seeds and any of push_obs_ent0 finished: a row's change joins
+# profile=reproduction's pushing correction (beside the paper's observation) if its row
+# reaches the criterion (window 100) on more of its 4 runs than the observation alone
+# (the ablation's push_observation: 1 of 4); if two rows qualify, the one with more runs
+# at the criterion (a tie: neither). Otherwise the correction is the observation alone.
 set -euo pipefail
 ROOT=${ROOT:-runs/pushing}
 PUBLISH=${PUBLISH:-docs/results/pushing/runs}
