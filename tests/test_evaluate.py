@@ -39,7 +39,7 @@ def test_evaluate_reports_the_episodes_it_ran(tmp_path, algorithm):
     run(algorithm, tmp_path, *SHORT[algorithm])
     (agent,) = load_policies(tmp_path)
     checkpoint = next((tmp_path / "seed0" / "checkpoints").glob("ckpt_*.pt"))
-    state = torch.load(checkpoint, weights_only=False)
+    state = torch.load(checkpoint, weights_only=True)
     for name, param in agent.policy.agents.state_dict().items():  # trained, not a fresh init
         assert torch.equal(param[0], state["agents"][name]), name
 

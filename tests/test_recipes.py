@@ -76,7 +76,7 @@ def test_ppo_resume_continues_from_the_saved_frame_count(tmp_path):
     episode history and restores the policy it had learnt."""
     first = run("ppo", tmp_path, "total_frames=2048")
     seed_dir = tmp_path / "seed0"
-    saved = torch.load(seed_dir / "checkpoints" / "ckpt_000000002048.pt", weights_only=False)
+    saved = torch.load(seed_dir / "checkpoints" / "ckpt_000000002048.pt", weights_only=True)
     assert saved["frames"] == 2048
     second = run("ppo", tmp_path, "total_frames=4096", "resume=true")
     assert second["frames"] == 4096
@@ -91,7 +91,7 @@ def test_sac_checkpoint_holds_the_replay_buffer(tmp_path):
 
     def checkpoint(seed: int, frames: int) -> dict:
         path = tmp_path / f"seed{seed}" / "checkpoints" / f"ckpt_{frames:012d}.pt"
-        return torch.load(path, weights_only=False)["buffer"]
+        return torch.load(path, weights_only=True)["buffer"]
 
     common = [*SMALL["sac"], f"output_dir={tmp_path}", "seeds=0,1", "checkpoint_interval=300"]
     recipe("sac").main([*common, "total_frames=300"])

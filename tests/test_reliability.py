@@ -83,7 +83,7 @@ def test_training_continues_through_divergence(tmp_path, monkeypatch, name):
     )
     assert summary["complete"] and summary["unstable_episodes"] > 0
     state = torch.load(
-        tmp_path / "seed0" / "checkpoints" / f"ckpt_{frames:012d}.pt", weights_only=False
+        tmp_path / "seed0" / "checkpoints" / f"ckpt_{frames:012d}.pt", weights_only=True
     )
     assert all(torch.isfinite(v).all() for v in state["agents"].values())
     if name == "ppo":
@@ -130,7 +130,7 @@ def test_sigkill_then_resume_continues_from_the_last_checkpoint(tmp_path):
         proc.kill()
     assert not (tmp_path / "seed0" / "summary.json").exists()
     newest = sorted(tmp_path.glob("seed0/checkpoints/ckpt_*.pt"))[-1]
-    frames = torch.load(newest, weights_only=False)["frames"]
+    frames = torch.load(newest, weights_only=True)["frames"]
     episodes_at_checkpoint = len(read_episodes(tmp_path / "seed0"))
     resumed = run("ppo", tmp_path, f"total_frames={frames + 1024}", "resume=true")
     assert resumed["frames"] == frames + 1024
@@ -151,7 +151,7 @@ def test_signal_checkpoints_exits_cleanly_and_resumes(tmp_path, signum):
     finally:
         proc.kill()
     newest = sorted(tmp_path.glob("seed0/checkpoints/ckpt_*.pt"))[-1]
-    frames = torch.load(newest, weights_only=False)["frames"]
+    frames = torch.load(newest, weights_only=True)["frames"]
     assert 0 < frames < 1_000_000 and frames % 1024 == 0
     summary = json.loads((tmp_path / "seed0" / "summary.json").read_text())
     assert summary["frames"] == frames and not summary["complete"]
@@ -165,16 +165,16 @@ def test_corrupt_checkpoint_falls_back_to_the_previous_one(tmp_path):
     here) and redoes the lost steps exactly (the lost checkpoint's parameters again)."""
     run("ppo", tmp_path, "total_frames=2048", "checkpoint_interval=1024")
     newest, older = sorted(tmp_path.glob("seed0/checkpoints/ckpt_*.pt"))[::-1]
-    lost = torch.load(newest, weights_only=False)
+    lost = torch.load(newest, weights_only=True)
     newest.write_bytes(newest.read_bytes()[:1000])
-    marked = torch.load(older, weights_only=False)
+    marked = torch.load(older, weights_only=True)
     torch.save({**marked, "wall_time_s": 1e6}, older)
     with pytest.warns(UserWarning, match="unreadable"):
         resumed = run(
             "ppo", tmp_path, "total_frames=3072", "checkpoint_interval=1024", "resume=true"
         )
     assert resumed["frames"] == 3072 and resumed["wall_time_s"] > 1e6
-    redone = torch.load(newest, weights_only=False)
+    redone = torch.load(newest, weights_only=True)
     assert redone["frames"] == 2048
     assert all(torch.equal(v, lost["agents"][k]) for k, v in redone["agents"].items())
 
@@ -189,7 +189,7 @@ def test_same_seed_same_rollouts_and_parameters(tmp_path, name, frames):
     for out, seed in [("a", 0), ("b", 0), ("c", 1)]:
         run(name, tmp_path / out, f"total_frames={frames}", f"seed={seed}")
         seed_dir = tmp_path / out / f"seed{seed}"
-        state = torch.load(seed_dir / "checkpoints" / f"ckpt_{frames:012d}.pt", weights_only=False)
+        state = torch.load(seed_dir / "checkpoints" / f"ckpt_{frames:012d}.pt", weights_only=True)
         results.append((read_episodes(seed_dir), state["agents"]))
     (ep_a, params_a), (ep_b, params_b), (_, params_c) = results
     assert ep_a == ep_b
@@ -226,7 +226,7 @@ def test_several_seeds_reproducible_and_each_seed_its_own(tmp_path):
     def result(out: str, seed: int):
         seed_dir = tmp_path / out / f"seed{seed}"
         path = seed_dir / "checkpoints" / f"ckpt_{frames:012d}.pt"
-        return read_episodes(seed_dir), torch.load(path, weights_only=False)["agents"]
+        return read_episodes(seed_dir), torch.load(path, weights_only=True)["agents"]
 
     for seed in (0, 1):
         (ep_a, params_a), (ep_b, params_b) = result("a", seed), result("b", seed)

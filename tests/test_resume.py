@@ -30,7 +30,7 @@ def train(name: str, out: Path, seeds: str, frames: int, *extra: str) -> None:
 
 def checkpoint(out: Path, seed: int, frames: int) -> dict:
     path = out / f"seed{seed}" / "checkpoints" / f"ckpt_{frames:012d}.pt"
-    return torch.load(path, weights_only=False)
+    return torch.load(path, weights_only=True)
 
 
 def assert_identical(a, b, where: str = "") -> None:
@@ -106,7 +106,7 @@ def test_a_checkpoint_without_the_worlds_resumes_with_fresh_worlds(tmp_path):
     n = CHECKPOINT["ppo"]
     train("ppo", tmp_path, "0", n)
     path = tmp_path / "seed0" / "checkpoints" / f"ckpt_{n:012d}.pt"
-    payload = torch.load(path, weights_only=False)
+    payload = torch.load(path, weights_only=True)
     env = {key: payload["env"][key] for key in ("rng", "transform")}
     torch.save({**payload, "env": env}, path)
     train("ppo", tmp_path, "0", 2 * n, "resume=true")

@@ -8,7 +8,7 @@ from test_recipes import run
 
 def checkpoint(out):
     (path,) = (out / "seed0" / "checkpoints").glob("ckpt_*.pt")
-    return torch.load(path, weights_only=False)
+    return torch.load(path, weights_only=True)
 
 
 @pytest.mark.parametrize(

@@ -25,6 +25,7 @@ from torchrl_actionspaces.algorithms.sac import SACAgents, make_sac_networks, sq
 from torchrl_actionspaces.defaults import ALGORITHMS
 from torchrl_actionspaces.errors import MissingInputError
 from torchrl_actionspaces.make import make_training_env
+from torchrl_actionspaces.runs import UnsafeCheckpointError, load_checkpoint
 
 
 def single_agent(algorithm: str, env: TransformedEnv, hidden: int) -> PPOAgents | SACAgents:
@@ -101,10 +102,14 @@ class LoadedPolicy:
 
 
 def newest_checkpoint(checkpoint_dir: Path) -> dict[str, Any]:
-    """The newest readable `ckpt_*.pt` (unreadable ones are skipped with a warning)."""
+    """The newest readable `ckpt_*.pt` (unreadable ones are skipped with a warning), read
+    as tensors and plain data only (`runs.load_checkpoint`: UnsafeCheckpointError at one
+    holding other objects)."""
     for path in sorted(checkpoint_dir.glob("ckpt_*.pt"), reverse=True):
         try:
-            return torch.load(path, weights_only=False)
+            return load_checkpoint(path)
+        except UnsafeCheckpointError:
+            raise
         except Exception as error:  # a truncated or corrupt file: try the previous one
             warnings.warn(
                 f"checkpoint {path} is unreadable ({error}); trying an older one", stacklevel=2

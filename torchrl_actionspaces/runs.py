@@ -8,6 +8,11 @@ run ends, `summary.json`; `run.lock` is held by the process training the seed, s
 second run on it (another sweep on the same root, say) stops with an error instead of
 writing over it. Resuming stacks the seeds' checkpoints of the newest frame count they
 all have.
+
+A checkpoint holds tensors and plain data only (dicts, lists, tuples, numbers, strings,
+None: numpy arrays are stored as tensors, TensorDicts as dicts) and is read with
+`torch.load(weights_only=True)`, so that reading one runs no code from it; one written
+before that (issue #34) is refused until `convert_checkpoints` rewrites it.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ import csv
 import fcntl
 import json
 import os
+import pickle
 import random
 import signal
 import socket
@@ -28,7 +34,7 @@ from typing import IO, Any
 import numpy as np
 import torch
 import yaml
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.envs import TransformedEnv
 from tqdm import tqdm
@@ -110,18 +116,59 @@ def make_logger(backend: str, output_dir: Path, exp_name: str, project: str):
 
 
 def rng_state() -> dict[str, Any]:
-    """Python, numpy and torch global RNG states."""
+    """Python, numpy and torch global RNG states (numpy's MT19937 key as a uint32 tensor)."""
     return {
         "python": random.getstate(),
-        "numpy": np.random.get_state(),
+        "numpy": to_plain(np.random.get_state()),
         "torch": torch.get_rng_state(),
     }
 
 
 def set_rng_state(state: dict[str, Any]) -> None:
     random.setstate(state["python"])
-    np.random.set_state(state["numpy"])
+    name, key, *rest = state["numpy"]
+    np.random.set_state((name, key.numpy(), *rest))
     torch.set_rng_state(state["torch"])
+
+
+def to_plain(value: Any) -> Any:
+    """`value` with every numpy array as a tensor (same dtype and values, memory shared)
+    and every TensorDict as its nested dict of tensors, inside dicts, lists and tuples."""
+    if isinstance(value, np.ndarray):
+        return torch.from_numpy(value)
+    if isinstance(value, TensorDictBase):
+        return value.to_dict()
+    if isinstance(value, dict):
+        return type(value)((key, to_plain(item)) for key, item in value.items())
+    if isinstance(value, list | tuple):
+        return type(value)(to_plain(item) for item in value)
+    return value
+
+
+CONVERT_COMMAND = "python -m torchrl_actionspaces.convert_checkpoints"
+
+
+class UnsafeCheckpointError(InputError):
+    """A checkpoint holds objects other than tensors and plain data."""
+
+
+def load_checkpoint(path: Path) -> dict[str, Any]:
+    """The payload of checkpoint `path`, read with `torch.load(weights_only=True)`:
+    tensors and plain data only, nothing in the file is run. UnsafeCheckpointError when
+    it holds other objects (a checkpoint from before issue #34, or a hostile one); the
+    errors of an unreadable file (truncated, corrupt) otherwise."""
+    try:
+        return torch.load(path, weights_only=True)
+    except pickle.UnpicklingError as error:
+        found = str(error).partition("WeightsUnpickler error: ")[2].strip()
+        reason = found.split(". Please")[0].split("\n")[0].strip() or "an object"
+        raise UnsafeCheckpointError(
+            f"{path} holds not only tensors and plain data ({reason}) and is not loaded: "
+            "unpickling it could run code from it. If it is a checkpoint of this project "
+            "written before checkpoints became plain data (issue #34), rewrite it with "
+            f"`{CONVERT_COMMAND} {path.parent.parent}` (which reads only the tensors, "
+            "numpy arrays and TensorDicts such checkpoints held)"
+        ) from None
 
 
 def stable_mask(unstable: torch.Tensor, values: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -188,11 +235,12 @@ def seed_everything(seed: int) -> None:
 class EnvState:
     """The checkpointable state of a training env, per agent block of worlds, as a
     component for AgentRuns: each block's generator (start states, task randomisation),
-    its worlds (`ArmTaskEnv.world_state`: physics, episode step counts, flags) and the
-    rows of the in-process collector's carried TensorDict (the observation the next
-    step acts on, the episode returns so far); and the transforms' state (observation
-    normalisation, which runs only with one agent). Loaded into the env after the
-    collector's first reset, it continues every episode where the checkpoint left it.
+    its worlds (`ArmTaskEnv.world_state`: physics, episode step counts, flags; its
+    arrays as tensors) and the rows of the in-process collector's carried TensorDict
+    (as a dict: the observation the next step acts on, the episode returns so far); and
+    the transforms' state (observation normalisation, which runs only with one agent).
+    Loaded into the env after the collector's first reset, it continues every episode
+    where the checkpoint left it.
 
     Args:
         env: the training env.
@@ -219,9 +267,9 @@ class EnvState:
             # the carrier (TorchRL has no public accessor) holds the next step's input;
             # its trajectory ids are the collector's own bookkeeping, not the episodes'
             carried = self.collector._carrier.exclude("collector")
-            state["worlds"] = PerAgent([base.world_state(block) for block in blocks])
+            state["worlds"] = PerAgent([to_plain(base.world_state(block)) for block in blocks])
             state["carried"] = PerAgent(
-                [carried[block.start : block.stop].clone() for block in blocks]
+                [to_plain(carried[block.start : block.stop].clone()) for block in blocks]
             )
         return state
 
@@ -232,8 +280,12 @@ class EnvState:
         if self.collector is not None and "worlds" in state:  # older checkpoints: afresh
             blocks = self._blocks(len(state["rng"]))
             for block, worlds in zip(blocks, state["worlds"], strict=True):
-                base.set_world_state(block, worlds)
-            self.collector._carrier.update(torch.cat(list(state["carried"])))
+                base.set_world_state(block, {key: value.numpy() for key, value in worlds.items()})
+            carried = [
+                TensorDict(rows, batch_size=[len(block)])
+                for block, rows in zip(blocks, state["carried"], strict=True)
+            ]
+            self.collector._carrier.update(torch.cat(carried))
 
 
 def _template(component: Any, saved: Any) -> Any:
@@ -365,13 +417,16 @@ class AgentRuns:
 
     def resume(self, components: dict[str, Any]) -> None:
         """Load the newest frame count every seed has a readable checkpoint of (a corrupt
-        one is skipped with a warning) into `components` and the runs' counters."""
+        one is skipped with a warning) into `components` and the runs' counters;
+        UnsafeCheckpointError at one that holds more than tensors and plain data."""
         for frames in self._common_frames():
             payloads = []
             for k in range(self.num_agents):
                 path = self.seed_dirs[k] / "checkpoints" / f"ckpt_{frames:012d}.pt"
                 try:
-                    payloads.append(torch.load(path, weights_only=False))
+                    payloads.append(load_checkpoint(path))
+                except UnsafeCheckpointError:
+                    raise
                 except Exception as error:  # a truncated or corrupt file: try an older one
                     warnings.warn(
                         f"checkpoint {path} is unreadable ({error}); trying an older one",
