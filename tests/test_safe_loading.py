@@ -1,18 +1,27 @@
 """Loading a checkpoint or a policy runs no code from it (issue #34): a checkpoint holding
-an object that would run code when unpickled is refused by resume, by `load_policies`
-and by `evaluate`, with an `error:` line, and the code does not run."""
+an object that would run code when unpickled is refused by resume, by `load_policies`,
+by `evaluate` and by the converter, with an `error:` line, and the code does not run; an
+old-format checkpoint is refused until converted; the package has no unrestricted
+unpickling."""
 
+import ast
+import gc
 import shutil
 from pathlib import Path
 
 import pytest
 import torch
+from tensordict import TensorDict
 from test_cli import cli_error
 from test_recipes import SMALL, recipe, run
+from test_resume import assert_identical
 
-from torchrl_actionspaces import evaluate
+from torchrl_actionspaces import convert_checkpoints, evaluate
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.policy import load_policies
+from torchrl_actionspaces.runs import load_checkpoint
+
+ROOT = Path(__file__).resolve().parents[1]
 
 FRAMES = 1024  # the trained run's one checkpoint
 
@@ -72,3 +81,169 @@ def test_load_policies_and_evaluate_refuse_a_checkpoint_that_would_run_code(host
     assert str(checkpoint_of(run_dir)) in message
     assert not marker.exists()
     assert not (run_dir / "eval.json").exists()
+
+
+def test_the_converter_refuses_a_checkpoint_that_would_run_code(hostile, capsys):
+    run_dir, marker = hostile
+    before = checkpoint_of(run_dir).read_bytes()
+    message = cli_error(capsys, convert_checkpoints.main, [str(run_dir)], "convert")
+    assert "never held" in message and "GLOBAL exec" in message
+    assert not marker.exists()
+    assert checkpoint_of(run_dir).read_bytes() == before
+
+
+def old_format(payload: dict) -> dict:
+    """`payload` as checkpoints held it before issue #34: the worlds' arrays and numpy's
+    RNG key as numpy arrays, the collector's carried step as a TensorDict."""
+    env, (name, key, *rest) = payload["env"], payload["rng"]["numpy"]
+    carried = env["carried"]
+    return {
+        **payload,
+        "env": {
+            **env,
+            "worlds": {k: v.numpy() for k, v in env["worlds"].items()},
+            "carried": TensorDict(carried, batch_size=[len(carried["observation"])]),
+        },
+        "rng": {**payload["rng"], "numpy": (name, key.numpy(), *rest)},
+    }
+
+
+def test_an_old_checkpoint_is_refused_until_converted_and_then_resumes(trained, tmp_path, capsys):
+    """A checkpoint of the format before issue #34 stops resume with the converter's
+    command; converted, it is the checkpoint the run wrote, bit for bit (a second
+    conversion leaves it alone), and the run resumes from it."""
+    run_dir = tmp_path / "run"
+    shutil.copytree(trained, run_dir)
+    path = checkpoint_of(run_dir)
+    written = load_checkpoint(path)
+    torch.save(old_format(written), path)
+    argv = [*SMALL["ppo"], f"output_dir={run_dir}", f"total_frames={2 * FRAMES}", "resume=true"]
+    argv.append("logger.backend=none")
+    message = cli_error(capsys, recipe("ppo").main, argv)
+    assert "numpy" in message
+    assert f"`python -m torchrl_actionspaces.convert_checkpoints {run_dir / 'seed0'}`" in message
+    gc.collect()  # the refused run's lock on the seed lives as long as its objects
+
+    assert convert_checkpoints.main([str(run_dir)]) == 0
+    assert "converted 1 checkpoint(s); 0 already plain" in capsys.readouterr().out
+    assert_identical(load_checkpoint(path), written)
+    assert convert_checkpoints.main([str(path)]) == 0
+    assert "converted 0 checkpoint(s); 1 already plain" in capsys.readouterr().out
+    (summary,) = recipe("ppo").main(argv)
+    assert summary["frames"] == 2 * FRAMES
+
+
+# --- no unrestricted unpickling in the package ---------------------------------------------
+UNPICKLERS = {  # calls that unpickle whatever a file holds
+    *(f"{m}.{f}" for m in ("pickle", "_pickle", "cloudpickle", "dill") for f in ("load", "loads")),
+    "pickle.Unpickler",
+    "marshal.load",
+    "marshal.loads",
+    "shelve.open",
+    "joblib.load",
+    "pandas.read_pickle",
+    "yaml.unsafe_load",
+    "yaml.full_load",
+    "yaml.load_all",
+    "torch.serialization.add_safe_globals",  # allowlisting widens every later torch.load
+}
+SAFE_YAML_LOADERS = {"yaml.SafeLoader", "yaml.CSafeLoader", "yaml.BaseLoader"}
+
+
+def unsafe_loads(source: str) -> list[str]:
+    """The calls in `source` that could run code from what they read: an unpickler, a
+    `torch.load` without `weights_only=True`, a `yaml.load` whose Loader is not YAML's
+    safe loader or a class of `source` derived from it, `numpy.load(allow_pickle=True)`."""
+    tree = ast.parse(source)
+    names: dict[str, str] = {}  # local name -> what it was imported as
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update({a.asname or a.name: a.name for a in node.names})
+        elif isinstance(node, ast.ImportFrom):
+            names.update({a.asname or a.name: f"{node.module}.{a.name}" for a in node.names})
+
+    def dotted(node: ast.AST) -> str | None:
+        if isinstance(node, ast.Name):
+            return names.get(node.id, node.id)
+        if isinstance(node, ast.Attribute):
+            base = dotted(node.value)
+            return None if base is None else f"{base}.{node.attr}"
+        return None
+
+    safe_loaders = set(SAFE_YAML_LOADERS)
+    classes = [node for node in ast.walk(tree) if isinstance(node, ast.ClassDef)]
+    for _ in classes:  # derived classes, to any depth
+        safe_loaders |= {c.name for c in classes if {dotted(b) for b in c.bases} & safe_loaders}
+
+    def argument(call: ast.Call, name: str, position: int | None = None) -> object:
+        """The value of argument `name` (or at `position`) if given as a constant, else
+        None when it is absent and the argument's source when it is an expression."""
+        given = [k.value for k in call.keywords if k.arg == name]
+        if not given and position is not None and len(call.args) > position:
+            given = [call.args[position]]
+        if not given:
+            return None
+        node = given[0]
+        return node.value if isinstance(node, ast.Constant) else dotted(node) or ast.unparse(node)
+
+    found = []
+    for call in (node for node in ast.walk(tree) if isinstance(node, ast.Call)):
+        name = dotted(call.func)
+        unsafe = (
+            name in UNPICKLERS
+            or (name == "torch.load" and argument(call, "weights_only") is not True)
+            or (name == "yaml.load" and argument(call, "Loader", 1) not in safe_loaders)
+            or (name == "numpy.load" and argument(call, "allow_pickle", 2) not in (None, False))
+        )
+        if unsafe:
+            found.append(f"line {call.lineno}: {ast.unparse(call)}")
+    return found
+
+
+@pytest.mark.parametrize(
+    "source",
+    [
+        "import torch\ntorch.load(path, weights_only=False)",
+        "import torch\ntorch.load(path)",
+        "from torch import load\nload(path, map_location='cpu')",
+        "import pickle\npickle.load(f)",
+        "from pickle import loads as undo\nundo(data)",
+        "import yaml\nyaml.load(text, Loader=yaml.Loader)",
+        "import yaml\nyaml.load(text)",
+        "import yaml\nyaml.unsafe_load(text)",
+        "import yaml\nclass L(yaml.FullLoader): pass\nyaml.load(text, L)",
+        "import numpy as np\nnp.load(path, allow_pickle=True)",
+    ],
+)
+def test_the_scan_finds_an_unrestricted_load(source):
+    assert len(unsafe_loads(source)) == 1
+
+
+def test_the_scan_passes_safe_loads():
+    source = """
+import numpy as np, torch, yaml
+class Safe(yaml.SafeLoader): pass
+class Safer(Safe): pass
+torch.load(path, weights_only=True)
+yaml.load(text, Loader=Safer)
+yaml.safe_load(text)
+np.load(path)
+np.load(path, allow_pickle=False)
+"""
+    assert unsafe_loads(source) == []
+
+
+def test_the_package_loads_nothing_unrestricted():
+    """Nothing in torchrl_actionspaces/ or recipes/ reads a file in a way that can run
+    code from it (config.py's YAML loader derives from yaml.SafeLoader)."""
+    files = sorted((ROOT / "torchrl_actionspaces").rglob("*.py")) + sorted(
+        (ROOT / "recipes").glob("*.py")
+    )
+    assert len(files) > 30
+    found = {}
+    for file in files:
+        text = file.read_text()
+        hits = unsafe_loads(text) + ["weights_only=False"] * ("weights_only=False" in text)
+        if hits:
+            found[str(file.relative_to(ROOT))] = hits
+    assert found == {}

@@ -145,6 +145,12 @@ def to_plain(value: Any) -> Any:
     return value
 
 
+def refusal(error: pickle.UnpicklingError) -> str:
+    """What `torch.load(weights_only=True)` refused to build, from its error's message."""
+    found = str(error).partition("WeightsUnpickler error: ")[2].strip()
+    return found.split(" was not an allowed")[0].split("\n")[0].strip() or "an object"
+
+
 CONVERT_COMMAND = "python -m torchrl_actionspaces.convert_checkpoints"
 
 
@@ -160,10 +166,8 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     try:
         return torch.load(path, weights_only=True)
     except pickle.UnpicklingError as error:
-        found = str(error).partition("WeightsUnpickler error: ")[2].strip()
-        reason = found.split(". Please")[0].split("\n")[0].strip() or "an object"
         raise UnsafeCheckpointError(
-            f"{path} holds not only tensors and plain data ({reason}) and is not loaded: "
+            f"{path} holds not only tensors and plain data ({refusal(error)}) and is not loaded: "
             "unpickling it could run code from it. If it is a checkpoint of this project "
             "written before checkpoints became plain data (issue #34), rewrite it with "
             f"`{CONVERT_COMMAND} {path.parent.parent}` (which reads only the tensors, "
