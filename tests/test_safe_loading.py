@@ -2,10 +2,11 @@
 an object that would run code when unpickled is refused by resume, by `load_policies`,
 by `evaluate` and by the converter, with an `error:` line, and the code does not run; an
 old-format checkpoint is refused until converted; the package has no unrestricted
-unpickling."""
+unpickling; an exported actor acts as its checkpoint's."""
 
 import ast
 import gc
+import json
 import shutil
 from pathlib import Path
 
@@ -18,6 +19,7 @@ from test_resume import assert_identical
 
 from torchrl_actionspaces import convert_checkpoints, evaluate
 from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.export import export_actors, load_actor
 from torchrl_actionspaces.policy import load_policies
 from torchrl_actionspaces.runs import load_checkpoint
 
@@ -247,3 +249,37 @@ def test_the_package_loads_nothing_unrestricted():
         if hits:
             found[str(file.relative_to(ROOT))] = hits
     assert found == {}
+
+
+# --- exported actors -----------------------------------------------------------------------
+@pytest.mark.parametrize("algorithm", ["ppo", "sac"])
+def test_an_exported_actor_acts_as_its_checkpoint(trained, tmp_path, algorithm):
+    """An actor exported from a run and rebuilt from its JSON and weights alone gives the
+    checkpoint's policy's actions, bit for bit: its mean, and its draws from the same
+    generator state; the JSON describes its architecture and bound."""
+    run_dir = trained
+    if algorithm == "sac":
+        run_dir = tmp_path / "run"
+        run("sac", run_dir, "total_frames=150", "window=2", "logger.backend=none")
+    (agent,) = load_policies(run_dir)
+    (path,) = export_actors(run_dir, tmp_path / "published")
+    spec = json.loads(path.read_text())
+    assert path.name == f"{algorithm}_hammer_impedance_seed0.json"
+    assert (spec["algorithm"], spec["task"], spec["seed"]) == (algorithm, "hammer", 0)
+    assert spec["frames"] == agent.frames and spec["config"]["hidden"] == 64
+    obs, actions = 28, 6
+    head = actions if algorithm == "ppo" else 2 * actions  # SAC: mu and log sigma
+    assert spec["layer_sizes"] == [obs, 64, 64, head]
+    assert spec["activation"] == {"ppo": "tanh", "sac": "relu"}[algorithm]
+    low, high = torch.tensor(spec["action_low"]), torch.tensor(spec["action_high"])
+    assert torch.equal((high + low) / 2, agent.policy.mid)
+    assert torch.equal((high - low) / 2, agent.policy.half) and (high > low).all()
+
+    actor = load_actor(path)
+    observation = 3 * torch.randn(16, obs)
+    for deterministic in (True, False):
+        torch.manual_seed(1)
+        expected = agent.policy(observation, deterministic)
+        torch.manual_seed(1)
+        assert torch.equal(actor(observation, deterministic), expected)
+    assert not torch.equal(actor(observation), actor(observation))  # the draws differ
