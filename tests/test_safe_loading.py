@@ -272,8 +272,9 @@ def test_an_exported_actor_acts_as_its_checkpoint(trained, tmp_path, algorithm):
     assert spec["layer_sizes"] == [obs, 64, 64, head]
     assert spec["activation"] == {"ppo": "tanh", "sac": "relu"}[algorithm]
     low, high = torch.tensor(spec["action_low"]), torch.tensor(spec["action_high"])
-    assert torch.equal((high + low) / 2, agent.policy.mid)
-    assert torch.equal((high - low) / 2, agent.policy.half) and (high > low).all()
+    assert low.shape == high.shape == (actions,) and (high > low).all()
+    assert torch.equal((high + low) / 2, agent.policy.mid.reshape(-1))
+    assert torch.equal((high - low) / 2, agent.policy.half.reshape(-1))
 
     actor = load_actor(path)
     observation = 3 * torch.randn(16, obs)

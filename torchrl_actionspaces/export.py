@@ -101,8 +101,8 @@ def export_actor(agent: LoadedPolicy, out_dir: Path) -> Path:
         "layer_sizes": [stacked.layers[0].weight.shape[-1]]
         + [layer.weight.shape[1] for layer in stacked.layers],
         "activation": activation,
-        "action_low": (policy.mid - policy.half).tolist(),
-        "action_high": (policy.mid + policy.half).tolist(),
+        "action_low": (policy.mid - policy.half).reshape(-1).tolist(),
+        "action_high": (policy.mid + policy.half).reshape(-1).tolist(),
         "weights": f"{name}.pt",
         "config": {key: value for key, value in agent.cfg.items() if key != "output_dir"},
     }
