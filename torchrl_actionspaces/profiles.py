@@ -339,6 +339,10 @@ def _pushing_observation(task: str, controller: str, algorithm: str) -> Override
     return {"env_settings.observation": "full"} if task == "pushing" else None
 
 
+def _pushing_ppo_entropy(task: str, controller: str, algorithm: str) -> Overrides | None:
+    return {"ent_coef": 0.0} if (task, algorithm) == ("pushing", "ppo") else None
+
+
 def _sac_hammer_joint_pd_bound(task: str, controller: str, algorithm: str) -> Overrides | None:
     if (task, controller, algorithm) != ("hammer", "joint_pd", "sac"):
         return None
@@ -376,6 +380,17 @@ CORRECTIONS: dict[str, Correction] = {
         "and with them the policy cannot see the block: it pushes blind",
         "pushing_env.py:151-185; the paper's section III",
         _pushing_observation,
+    ),
+    "pushing_ppo_entropy": Correction(
+        "PPO's entropy coefficient on pushing",
+        "0 (the paper's Table II: 0.01)",
+        "the pushing diagnosis's pre-registered rule: with the paper's observation and "
+        "entropy coefficient 0 (push_obs_ent0) both impedance seeds reached the criterion "
+        "(0.28M, 0.31M), more than the observation alone (1 of 4 runs) or with the "
+        "position weight 20 (1 of 4); the first study's pushing policies had grown their "
+        "exploration std to 1.1-2.0 on a reward whose advantages are weak",
+        "docs/results/pushing (commands.sh, README.md)",
+        _pushing_ppo_entropy,
     ),
     "sac_hammer_joint_pd_bound": Correction(
         "SAC action bound of joint PD on hammering",
