@@ -88,6 +88,9 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=80)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--suffix", default="", help="appended to the output file name")
+    parser.add_argument(
+        "--return-only", action="store_true", help="only the plan for the return (from zero)"
+    )
     parser.add_argument("overrides", nargs="*", help="recipe key=value (default profile=released)")
     args = parser.parse_args()
     overrides = [
@@ -102,7 +105,15 @@ def main() -> None:
     size = env.action_spec.shape[-1]
     start = np.zeros((STEPS, size)), np.full((STEPS, size), INITIAL_STD[args.controller])
     plans = {}
-    for name, objective in (("return", "return"), ("metric", "metric")):
+    objectives = (
+        (("return", "return"),)
+        if args.return_only
+        else (
+            ("return", "return"),
+            ("metric", "metric"),
+        )
+    )
+    for name, objective in objectives:
         rng = np.random.default_rng(args.seed)
         plans[name], *gaussian = cem(env, objective, *start, args.iterations, args.elites, rng)
         if name == "metric":
