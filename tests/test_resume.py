@@ -6,8 +6,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+import yaml
 from tensordict import TensorDictBase
-from test_recipes import SMALL, read_episodes, recipe
+from test_cli import cli_error
+from test_recipes import RECIPES, SMALL, read_episodes, recipe
+
+from torchrl_actionspaces.config import config_seeds, load_config, recipe_config
+from torchrl_actionspaces.errors import InputError, MissingInputError
 
 # N, the checkpoint's frame count: not a multiple of the 30-step episode, so episodes
 # are under way in every world when the run stops
@@ -113,3 +118,67 @@ def test_a_checkpoint_without_the_worlds_resumes_with_fresh_worlds(tmp_path):
     ends = [int(e["end_step"]) for e in read_episodes(tmp_path / "seed0")]
     # fresh worlds: the first episodes after N take a whole 30 steps of 4 envs
     assert n + 30 * 4 in ends and not [e for e in ends if n < e < n + 30 * 4]
+
+
+def files(root: Path) -> dict[str, bytes]:
+    """Every file under `root`, by relative path: its bytes."""
+    return {
+        str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()
+    }
+
+
+@pytest.mark.parametrize("name", ["ppo", "sac"])
+def test_a_resume_takes_the_runs_settings_and_refuses_conflicting_ones(tmp_path, capsys, name):
+    """A two-seed peg insertion + joint PD run (not the yaml's hammer + impedance): resumed
+    naming another task, the recipe exits 2 with one error line and leaves every file of
+    the run byte for byte as it was; resumed with output_dir, total_frames and resume
+    alone, it continues from its checkpoints with its own settings."""
+    n = CHECKPOINT[name]
+    train(name, tmp_path, "0,1", n, "task=peg_insertion", "controller=joint_pd")
+    before = files(tmp_path)
+    resume = [f"output_dir={tmp_path}", f"total_frames={2 * n}", "resume=true"]
+    error = cli_error(capsys, recipe(name).main, [*resume, "task=hammer"], f"{name}.py")
+    assert error.startswith(
+        "resume=true but task=hammer conflicts with the run's task=peg_insertion"
+    ), error
+    assert files(tmp_path) == before
+    summaries = recipe(name).main(resume)
+    assert [(s["seed"], s["task"], s["controller"]) for s in summaries] == [
+        (0, "peg_insertion", "joint_pd"),
+        (1, "peg_insertion", "joint_pd"),
+    ]
+    assert all(s["frames"] == 2 * n and s["complete"] for s in summaries)
+    for seed in (0, 1):
+        episodes = read_episodes(tmp_path / f"seed{seed}")
+        first = [line for line in before[f"seed{seed}/episodes.csv"].decode().splitlines()[1:]]
+        assert [",".join(e.values()) for e in episodes[: len(first)]] == first
+        assert int(episodes[-1]["end_step"]) > n
+        config = yaml.safe_load((tmp_path / f"seed{seed}" / "config.yaml").read_text())
+        assert config["total_frames"] == 2 * n and config["controller"] == "joint_pd"
+
+
+def test_resume_settings_come_from_each_seeds_config(tmp_path):
+    """recipe_config with resume=true, on config.yaml files alone: the run's settings
+    (here lr 1e-3 and a controller bound), its seeds when none are given; a new budget
+    or logger is taken, an explicit setting equal to the run's is accepted, a different
+    one (also in controller_settings) is refused, and so are seeds the run lacks."""
+    path = RECIPES / "ppo.yaml"
+    trained = load_config(path, ["lr=1e-3", "controller_settings.bound=0.5"], algorithm="ppo")
+    for seed in (2, 5):
+        (tmp_path / f"seed{seed}").mkdir()
+        config = {"algorithm": "ppo", **trained, "seed": seed, "seeds": [2, 5]}
+        (tmp_path / f"seed{seed}" / "config.yaml").write_text(yaml.safe_dump(config))
+    common = [f"output_dir={tmp_path}", "resume=true"]
+    cfg = recipe_config(path, [*common, "total_frames=5e3", "logger.backend=none"], "ppo")
+    assert cfg["lr"] == 1e-3 and cfg["controller_settings"] == {"bound": 0.5}
+    assert config_seeds(cfg) == [2, 5] and cfg["total_frames"] == 5000
+    assert cfg["logger"]["backend"] == "none"
+    assert recipe_config(path, [*common, "lr=0.001", "seeds=5"], "ppo")["seeds"] == 5
+    with pytest.raises(InputError, match="lr=2.5e-4 conflicts with the run's lr=0.001"):
+        recipe_config(path, [*common, "lr=2.5e-4"], "ppo")
+    with pytest.raises(InputError, match=r"controller_settings.bound=1.0 conflicts"):
+        recipe_config(path, [*common, "controller_settings.bound=1.0"], "ppo")
+    with pytest.raises(InputError, match="is a ppo run, not sac"):
+        recipe_config(RECIPES / "sac.yaml", common, "sac")
+    with pytest.raises(MissingInputError, match="seed3/config.yaml is missing"):
+        recipe_config(path, [*common, "seeds=2,3"], "ppo")

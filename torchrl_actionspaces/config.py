@@ -21,7 +21,7 @@ from typing import Any
 
 import yaml
 
-from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.errors import InputError, MissingInputError
 from torchrl_actionspaces.profiles import check_profile, profile_overrides
 
 Config = dict[str, Any]
@@ -185,3 +185,103 @@ def check_positive(cfg: Config, *keys: str) -> None:
     for key in keys:
         if not cfg[key] > 0:
             raise InputError(f"{key} must be positive, got {cfg[key]}")
+
+
+# Settings a resumed run may change: its budget, where and how it reports, which of its
+# seeds go on. Any other explicit setting must equal the run's own (its config.yaml).
+RESUME_MAY_CHANGE = (
+    "total_frames",
+    "output_dir",
+    "resume",
+    "seed",
+    "seeds",
+    "progress",
+    "checkpoint_interval",
+    "torch_threads",
+    "video_interval",
+    "stop_at_criterion",
+    "exit_on_agent_stop",
+    "logger",
+)
+
+
+def recipe_config(path: str | Path, overrides: list[str], algorithm: str) -> Config:
+    """A recipe's settings: `load_config`, or with `resume=true` the run's own.
+
+    Resuming reads `output_dir/seed<k>/config.yaml` of the seeds given (default: every
+    seed directory holding one) and takes its settings, so that `output_dir=... resume=true
+    total_frames=N` continues the run as it was trained. An explicit setting that differs
+    from the run's raises InputError, except those in `RESUME_MAY_CHANGE`. Nothing is
+    written. Without any config.yaml there is no run to take settings from: the
+    settings are `load_config`'s (and the recipe reports the missing checkpoints)."""
+    with open(path) as f:
+        defaults = yaml.load(f, Loader=_Loader)
+    explicit = apply_overrides(defaults, overrides)
+    if not explicit.get("resume"):
+        return load_config(path, overrides, algorithm)
+    out = Path(explicit["output_dir"])
+    keys = {item.partition("=")[0] for item in overrides}
+    if keys & {"seed", "seeds"}:
+        seeds = config_seeds(explicit)
+    else:
+        seeds = sorted(
+            int(p.name[4:])
+            for p in out.glob("seed*")
+            if p.name[4:].isdigit() and (p / "config.yaml").exists()
+        )
+    files = [out / f"seed{seed}" / "config.yaml" for seed in seeds]
+    present = [file for file in files if file.exists()]
+    if not present:
+        return load_config(path, overrides, algorithm)
+    if len(present) < len(files):
+        missing = next(file for file in files if not file.exists())
+        raise MissingInputError(f"resume=true but {missing} is missing: no such run to resume")
+    saved = []
+    for file in files:
+        with open(file) as f:
+            saved.append(yaml.load(f, Loader=_Loader))
+    run = saved[0]
+    if run.get("algorithm") != algorithm:
+        raise InputError(
+            f"resume=true but {files[0]} is a {run.get('algorithm')} run, not {algorithm}"
+        )
+    for file, other in zip(files[1:], saved[1:], strict=True):
+        differ = sorted(
+            key
+            for key in run.keys() | other.keys()
+            if key not in RESUME_MAY_CHANGE and run.get(key) != other.get(key)
+        )
+        if differ:
+            raise InputError(
+                f"resume=true but {files[0]} and {file} differ in {', '.join(differ)}: "
+                "resume those seeds one at a time (seeds=...)"
+            )
+    cfg = copy.deepcopy(defaults)
+    for key in cfg:
+        if key in run and key not in ("seed", "seeds"):
+            cfg[key] = run[key]
+    for item in overrides:
+        key = item.partition("=")[0]
+        if key.split(".")[0] in RESUME_MAY_CHANGE:
+            continue
+        wanted = _get(apply_overrides(cfg, [item]), key)
+        if wanted != _get(cfg, key):
+            raise InputError(
+                f"resume=true but {item} conflicts with the run's {key}="
+                f"{_get(cfg, key, '(unset)')} ({files[0]}); drop it to continue the run, "
+                "or train a new run in another output_dir"
+            )
+    cfg = apply_overrides(cfg, overrides)  # the others equal the run's own
+    if not keys & {"seed", "seeds"}:
+        cfg["seed"], cfg["seeds"] = seeds[0], seeds
+    return cfg
+
+
+def _get(cfg: Config, key: str, missing: Any = None) -> Any:
+    """cfg[dotted key], or `missing` when a part of it is not there."""
+    node: Any = cfg
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return missing
+        node = node[part]
+    return node

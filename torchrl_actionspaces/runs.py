@@ -276,18 +276,9 @@ class AgentRuns:
         self.exp_names = [
             f"{algorithm}_{cfg['task']}_{cfg['controller']}_seed{seed}" for seed in self.seeds
         ]
-        self.loggers = []
-        for seed, seed_dir, name in zip(self.seeds, self.seed_dirs, self.exp_names, strict=True):
-            (seed_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
-            with open(seed_dir / "config.yaml", "w") as f:
-                yaml.safe_dump(
-                    {"algorithm": algorithm, **cfg, "seed": seed, "seeds": self.seeds},
-                    f,
-                    sort_keys=False,
-                )
-            self.loggers.append(
-                make_logger(cfg["logger"]["backend"], seed_dir, name, cfg["logger"]["project"])
-            )
+        self.loggers: list = [None] * self.num_agents
+        if not cfg["resume"]:  # a resumed run writes them once its checkpoints have loaded
+            self._open()
         self.trackers = [EpisodeTracker(cfg["window"], cfg["criterion"]) for _ in self.seeds]
         self.frames = 0  # environment steps per agent
         self.finished = [False] * self.num_agents  # summary written, no more bookkeeping
@@ -299,6 +290,20 @@ class AgentRuns:
         self.code = code_version()  # the commit each summary records
         self.regrouping = False  # exiting so that the sweep resumes the rest as fewer agents
         self._progress: tqdm | None = None
+
+    def _open(self) -> None:
+        """Write each seed's config.yaml and start its logger."""
+        for k, (seed, seed_dir) in enumerate(zip(self.seeds, self.seed_dirs, strict=True)):
+            (seed_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+            config = {"algorithm": self.algorithm, **self.cfg, "seed": seed, "seeds": self.seeds}
+            with open(seed_dir / "config.yaml", "w") as f:
+                yaml.safe_dump(config, f, sort_keys=False)
+            self.loggers[k] = make_logger(
+                self.cfg["logger"]["backend"],
+                seed_dir,
+                self.exp_names[k],
+                self.cfg["logger"]["project"],
+            )
 
     @property
     def active(self) -> list[int]:
@@ -392,6 +397,7 @@ class AgentRuns:
         for tracker, payload in zip(self.trackers, payloads, strict=True):
             tracker.load_state_dict(payload["tracker"])
         set_rng_state(payloads[0]["rng"])
+        self._open()
 
     def checkpoint_due(self) -> bool:
         return self.frames - self._last_checkpoint >= self.cfg["checkpoint_interval"]
