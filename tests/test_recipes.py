@@ -3,8 +3,10 @@
 import csv
 import importlib.util
 import json
+import struct
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
@@ -226,3 +228,54 @@ def test_exit_on_agent_stop_asks_the_loop_to_stop_and_leaves_the_others_resumabl
     assert not second["complete"] and second["stop_reason"] == "regroup"
     assert sweep.seed_state(tmp_path / "seed1", 600) == "resume"
     assert sweep.seed_state(tmp_path / "seed0", 600) == "complete"
+
+
+def wandb_records(path: Path) -> list:
+    """The records of an offline wandb run file (run-<id>.wandb: a LevelDB-style log of
+    32 KiB blocks after a 7-byte header, each record a protobuf, possibly in pieces)."""
+    from wandb.proto import wandb_internal_pb2
+
+    data, block, pos, pieces, out = path.read_bytes(), 32768, 7, b"", []
+    assert data[:4] == b":W&B"
+    while pos + 7 <= len(data):
+        if block - pos % block < 7:  # a block's tail too short for a header is padding
+            pos += block - pos % block
+            continue
+        length, kind = struct.unpack("<HB", data[pos + 4 : pos + 7])
+        chunk, pos = data[pos + 7 : pos + 7 + length], pos + 7 + length
+        if kind == 0:
+            break
+        pieces = chunk if kind in (1, 2) else pieces + chunk  # full, first | middle, last
+        if kind in (1, 4):
+            out.append(wandb_internal_pb2.Record.FromString(pieces))
+    return out
+
+
+@pytest.mark.parametrize(("name", "frames", "batch"), [("ppo", 2048, 1024), ("sac", 200, 1)])
+def test_wandb_gives_each_seed_its_own_offline_run(tmp_path, monkeypatch, name, frames, batch):
+    """With two seeds in one process, each seed directory holds one finished offline
+    wandb run named after its seed, grouped by its cell, with the resolved settings as
+    its config, and its own episodes' scores in its history (one mean per batch)."""
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    recipe(name).main(
+        [*SMALL[name], f"output_dir={tmp_path}", "seeds=0-1", f"total_frames={frames}"]
+        + ["logger.backend=wandb", "lr=1e-3"]
+    )
+    for seed in (0, 1):
+        (run_file,) = (tmp_path / f"seed{seed}" / "wandb").glob("offline-run-*/run-*.wandb")
+        records = wandb_records(run_file)
+        (run,) = [r.run for r in records if r.WhichOneof("record_type") == "run"]
+        assert run.display_name == f"seed{seed}" and run.run_group == f"{name}/hammer/impedance"
+        config = {item.key: json.loads(item.value_json) for item in run.config.update}
+        assert config["lr"] == 1e-3 and config["seed"] == seed and config["algorithm"] == name
+        assert any(r.WhichOneof("record_type") == "exit" for r in records)
+        logged = {}
+        for record in records:
+            items = {i.nested_key[0]: json.loads(i.value_json) for i in record.history.item}
+            if "episode_score" in items:
+                logged[items["step"]] = items["episode_score"]
+        by_batch: dict[int, list[float]] = {}
+        for episode in read_episodes(tmp_path / f"seed{seed}"):
+            end = -(-int(episode["end_step"]) // batch) * batch
+            by_batch.setdefault(end, []).append(float(episode["score"]))
+        assert logged and logged == pytest.approx({s: np.mean(v) for s, v in by_batch.items()})

@@ -92,8 +92,19 @@ def run_dir_holder(seed_dir: Path) -> str | None:
         return None
 
 
-def make_logger(backend: str, output_dir: Path, exp_name: str, project: str):
-    """A TorchRL logger writing into `output_dir` (wandb strictly offline), or None."""
+def make_logger(
+    backend: str,
+    output_dir: Path,
+    exp_name: str,
+    project: str,
+    *,
+    group: str | None = None,
+    name: str | None = None,
+    config: dict[str, Any] | None = None,
+):
+    """A TorchRL logger writing into `output_dir`, or None. wandb runs strictly offline,
+    one run per call (several can be open in one process: one per seed), named `name`
+    (default `exp_name`) in `group`, with `config` as its hyperparameters."""
     if backend == "none":
         return None
     if backend == "csv":
@@ -105,7 +116,16 @@ def make_logger(backend: str, output_dir: Path, exp_name: str, project: str):
         os.environ.setdefault("WANDB_SILENT", "true")
         from torchrl.record.loggers import WandbLogger
 
-        return WandbLogger(exp_name, offline=True, save_dir=str(output_dir), project=project)
+        return WandbLogger(
+            exp_name,
+            offline=True,
+            save_dir=str(output_dir),
+            project=project,
+            name=name or exp_name,
+            group=group,
+            config=config,
+            reinit="create_new",
+        )
     raise InputError(f"unknown logger.backend {backend!r}; valid: {', '.join(LOGGER_BACKENDS)}")
 
 
@@ -303,6 +323,9 @@ class AgentRuns:
                 seed_dir,
                 self.exp_names[k],
                 self.cfg["logger"]["project"],
+                group=f"{self.algorithm}/{self.cfg['task']}/{self.cfg['controller']}",
+                name=f"seed{seed}",
+                config=config,
             )
 
     @property
@@ -515,6 +538,8 @@ class AgentRuns:
                 json.dump(summary, f, indent=2)
             os.replace(tmp, self.seed_dirs[k] / "summary.json")
             self.finished[k] = True
+            if self.loggers[k] is not None:
+                self.loggers[k].close()  # a wandb run is finished: its files are complete
             self._locks[k].close()  # its bookkeeping is over: the seed is free
             self.summaries[k] = summary
             summaries.append(summary)
