@@ -473,3 +473,24 @@ def test_a_file_system_without_flock_warns_and_trains_unlocked(tmp_path, monkeyp
         handle = lock_run_dir(tmp_path / "seed0")
     assert handle.closed is False and run_dir_holder(tmp_path / "seed0") is None
     handle.close()
+
+
+def test_study_runs_the_released_profile_and_the_dry_run_says_each_cells_profile(tmp_path, capsys):
+    """--study plans profile=released (the study's headline profile) unless a profile is
+    given; --dry-run names each cell's profile above its command."""
+    cell = ["--root", str(tmp_path), "--tasks", "hammer", "--controllers", "torque"]
+    cell += ["--seeds", "0", "--dry-run"]
+
+    def planned(*argv: str) -> list[str]:
+        assert sweep.main([*cell, *argv]) == 0
+        return [line for line in capsys.readouterr().out.splitlines() if "/hammer/" in line]
+
+    lines = planned("--study")
+    commands = [line for line in lines if "recipes/" in line]
+    assert len(commands) == 2 and all("profile=released" in line for line in commands)
+    assert "# ppo/hammer/torque/seeds 0: profile=released" in lines
+    assert "# sac/hammer/torque/seeds 0: profile=released" in lines
+    lines = planned("--study", "profile=paper", "sac:profile=released")
+    assert "# ppo/hammer/torque/seeds 0: profile=paper" in lines
+    assert "# sac/hammer/torque/seeds 0: profile=released" in lines
+    assert "# ppo/hammer/torque/seeds 0: profile=paper" in planned()

@@ -12,8 +12,9 @@ output_dir the cell's directory) logging to run_seeds<...>.log there. The sweep 
 idempotent per seed: a seed whose summary.json says "complete" (for at least the
 requested budget, or stopped at the criterion) is skipped, seeds with checkpoints
 continue together with resume=true, the others start fresh together. `--study` is the
-study: every cell, seeds 0-4, PPO 1M and SAC 500k steps, each seed stopping once it
-reaches the criterion (`stop_at_criterion=true`); when one does, its process
+study: every cell, seeds 0-4, `profile=released` (unless `profile=...` is given), PPO 1M
+and SAC 500k steps, each seed stopping once it reaches the criterion
+(`stop_at_criterion=true`); when one does, its process
 checkpoints the others and exits (`exit_on_agent_stop=true`), and the sweep resumes
 them at once as a smaller process, so that stopped agents cost nothing.
 `--publish DIR` copies each seed that completes into DIR without its checkpoints
@@ -63,6 +64,7 @@ EXTRA_CONTROLLERS = ("osc", "variable_impedance")
 RESERVED_KEYS = ("task", "controller", "seed", "seeds", "total_frames", "output_dir", "resume")
 STOP_GRACE_S = 60.0  # how long a stopped run may take to checkpoint before it is killed
 STUDY_FRAMES = {"ppo": 1_000_000, "sac": 500_000}  # the study's budgets per seed
+STUDY_PROFILE = "released"  # the study's headline profile (README, "The study's rule")
 # SAC reaches its budget in two passes (README, "The study's rule"): every cell to this
 # many steps per seed, then the cells with a seed short of the criterion on to 500k
 STUDY_FIRST_PASS = {"sac": 150_000}
@@ -570,7 +572,8 @@ def main(argv: list[str] | None = None) -> int:
         "--study",
         action="store_true",
         help="the study's budgets (ppo=1000000,sac=500000 unless --total-frames), "
-        "stop_at_criterion=true and exit_on_agent_stop=true",
+        f"profile={STUDY_PROFILE} (unless profile=...), stop_at_criterion=true and "
+        "exit_on_agent_stop=true",
     )
     parser.add_argument("--launcher", choices=("local", "slurm"), default="local")
     parser.add_argument("--jobs", type=int, default=os.cpu_count(), help="local: runs at once")
@@ -601,6 +604,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.study:
             frames = {a: STUDY_FRAMES[a] if n is None else n for a, n in frames.items()}
             overrides[:0] = ["stop_at_criterion=true", "exit_on_agent_stop=true"]
+            if not any(item.partition("=")[0] == "profile" for item in overrides):
+                overrides.insert(0, f"profile={STUDY_PROFILE}")
         specs = plan(
             args.root,
             parse_list(args.tasks, tuple(TASKS), "task"),
@@ -621,6 +626,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.dry_run:
         for spec in todo:
+            profile = load_config(RECIPES / f"{spec.algorithm}.yaml", spec.overrides)["profile"]
+            print(f"# {spec.name}: profile={profile}")
             print(shlex.join(spec.command(resume=spec.state() == "resume")))
         return 0
     if not todo:
