@@ -25,6 +25,7 @@ def write_run(
     budget: int = 500_000,
     complete: bool = True,
     summary: bool = True,
+    stop_reason: str | None = None,
 ) -> Path:
     """A run directory as a recipe leaves it: episodes.csv, summary.json (or config.yaml)."""
     run_dir = root / algorithm / task / controller / f"seed{seed}"
@@ -37,6 +38,8 @@ def write_run(
     if summary:
         frames = budget if complete else end_steps[-1]
         info |= settings | {"frames": frames, "complete": complete, "steps_to_criterion": None}
+        if stop_reason is not None:
+            info["stop_reason"] = stop_reason
         (run_dir / "summary.json").write_text(json.dumps(info))
     else:  # still running: only config.yaml and episodes.csv
         (run_dir / "config.yaml").write_text(json.dumps(info | settings))
@@ -179,6 +182,40 @@ def test_a_seed_stopped_at_the_criterion_holds_its_last_value(tmp_path):
     assert [r.steps_to_criterion for r in runs] == [18 * STEP, None]
     median, _, _ = analysis.curve_band(runs, np.array([300_000.0, 400_000.0]))
     np.testing.assert_allclose(median, 0.75)
+
+
+def test_a_seed_stopped_at_the_criterion_holds_its_value_at_the_crossing(tmp_path):
+    """A seed that stopped at the criterion: its first full window (8 of 10 episodes
+    scored 1) reaches 0.8, its steps to criterion; the rest of its last batch, two
+    episodes of 0, takes it to 0.7 and 0.6. Its curve holds 0.8 from the crossing on, as
+    the table counts it."""
+    scores = [1.0] * 8 + [0.0] * 4
+    write_run(tmp_path, "ppo", "hammer", "impedance", 0, scores, stop_reason="criterion")
+    (run,) = find_runs([tmp_path])[0]
+    assert run.steps_to_criterion == 10 * STEP
+    np.testing.assert_allclose(run.rolling()[1], [0.8, 0.7, 0.6])
+    grid = np.array([90_000.0, 100_000, 110_000, 120_000, 400_000])
+    median, _, _ = analysis.curve_band([run], grid)
+    np.testing.assert_allclose(median, [np.nan, 0.8, 0.8, 0.8, 0.8])
+
+
+def test_every_panel_has_an_x_label_and_says_its_range(tmp_path, monkeypatch):
+    """PPO panels to 1M steps, SAC panels to 0.5M: every panel's x axis is labelled, and
+    its title gives the range its steps run to."""
+    for algorithm, budget in (("ppo", 1_000_000), ("sac", 500_000)):
+        for task in ("hammer", "pushing"):
+            write_run(tmp_path, algorithm, task, "impedance", 0, learns_after(5), budget=budget)
+    figures = []
+    monkeypatch.setattr(analysis, "save_figure", lambda fig, paths: figures.append(fig))
+    analysis.plot_curves(make_table(find_runs([tmp_path])[0]), tmp_path)
+    (fig,) = figures
+    assert [ax.get_title() for ax in fig.axes] == [
+        "PPO, hammering: 0-1M steps",
+        "PPO, pushing: 0-1M steps",
+        "SAC, hammering: 0-0.5M steps",
+        "SAC, pushing: 0-0.5M steps",
+    ]
+    assert {ax.get_xlabel() for ax in fig.axes} == {"environment steps (millions)"}
 
 
 def test_nothing_found_is_an_error(tmp_path):

@@ -83,6 +83,7 @@ class RunResult:
     steps_to_criterion: int | None
     wall_time_s: float | None = None  # of the processes that trained it (from its summary)
     unstable_episodes: int | None = None  # episodes ended by a MuJoCo divergence
+    stop_reason: str | None = None  # "criterion", "budget", ... (from its summary)
 
     @property
     def key(self) -> tuple[str, str, str, int]:
@@ -139,6 +140,7 @@ def load_run(run_dir: Path) -> RunResult:
         steps_to_criterion=reached,
         wall_time_s=info.get("wall_time_s"),
         unstable_episodes=info.get("unstable_episodes"),
+        stop_reason=info.get("stop_reason"),
     )
 
 
@@ -419,14 +421,19 @@ def curve_band(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Median, 25th and 75th percentile over `runs` of the rolling score on `grid` (NaN
     where no run has a value: before its first full window or past its last episode). A
-    complete run that reached the criterion (it may have stopped there) holds its last
-    value to the end of the grid, so that the median is not over the slower seeds only."""
+    complete run that reached the criterion holds a value to the end of the grid, so that
+    the median is not over the slower seeds only: one that stopped there holds the rolling
+    score at its crossing from then on (the rest of its last batch may have dipped below
+    the criterion again), one that went on holds its last value."""
     curves = np.full((len(runs), len(grid)), np.nan)
     for i, run in enumerate(runs):
         steps, rolling = run.rolling()
+        held = run.complete and run.steps_to_criterion is not None
+        if held and run.stop_reason == "criterion" and len(steps):
+            crossing = np.flatnonzero(rolling >= run.criterion - 1e-12)[0]  # as measure's
+            steps, rolling = steps[: crossing + 1], rolling[: crossing + 1]
         if len(steps):
             last = np.r_[steps[1:] != steps[:-1], True]  # the value after each step's episodes
-            held = run.complete and run.steps_to_criterion is not None
             right = rolling[-1] if held else np.nan
             curves[i] = np.interp(grid, steps[last], rolling[last], left=np.nan, right=right)
     covered = ~np.isnan(curves).all(axis=0)
@@ -439,7 +446,8 @@ def curve_band(
 
 def plot_curves(table: Table, out: Path) -> list[Path]:
     """curves.png and curves.pdf of the table's runs: one panel per algorithm x task, one
-    colour per controller."""
+    colour per controller; each panel's steps run to its runs' largest budget (or steps
+    done), which its title says."""
     rows, cols = len(table.algorithms), len(table.tasks)
     fig, axes = plt.subplots(
         rows, cols, figsize=(max(4.2 * cols, 7.5), 3.2 * rows), squeeze=False, sharey=True
@@ -449,19 +457,19 @@ def plot_curves(table: Table, out: Path) -> list[Path]:
     ):
         ax = axes[i, j]
         panel = [run for run in table.runs if run.algorithm == algorithm and run.task == task]
-        ax.set_title(row_label(algorithm, task))
         ax.set_ylim(0, 1.05)
         ax.grid(alpha=0.3)
-        if i == rows - 1:
-            ax.set_xlabel("environment steps (millions)")
+        ax.set_xlabel("environment steps (millions)")
         if j == 0:
             ax.set_ylabel("rolling task score")
         if not panel:
+            ax.set_title(row_label(algorithm, task))
             ax.text(0.5, 0.5, "no runs", ha="center", va="center", transform=ax.transAxes)
             continue
         ax.axhline(panel[0].criterion, color="k", ls="--", lw=1, label="criterion")
         grid = np.linspace(0, max(max(run.frames, run.budget) for run in panel), GRID_POINTS)
         ax.set_xlim(0, grid[-1] / 1e6)
+        ax.set_title(f"{row_label(algorithm, task)}: 0-{grid[-1] / 1e6:g}M steps")
         for controller in table.controllers:
             group = [run for run in panel if run.controller == controller]
             if not group:
