@@ -494,3 +494,27 @@ def test_study_runs_the_released_profile_and_the_dry_run_says_each_cells_profile
     assert "# ppo/hammer/torque/seeds 0: profile=paper" in lines
     assert "# sac/hammer/torque/seeds 0: profile=released" in lines
     assert "# ppo/hammer/torque/seeds 0: profile=paper" in planned()
+
+
+def test_slurm_extra_parameters_reach_the_executor(tmp_path, monkeypatch, capsys):
+    """--slurm-extra account=...,qos=... (repeatable) become #SBATCH lines of the job
+    array's script, through submitit's slurm_additional_parameters; nothing is
+    submitted (a stub srun makes submitit take this machine for a Slurm host)."""
+    (tmp_path / "bin").mkdir()
+    (tmp_path / "bin" / "srun").write_text("#!/bin/sh\nexit 1\n")
+    (tmp_path / "bin" / "srun").chmod(0o755)
+    monkeypatch.setenv("PATH", f"{tmp_path / 'bin'}{os.pathsep}{os.environ['PATH']}")
+    submitted = []
+    monkeypatch.setattr(sweep, "launch_submitit", lambda specs, ex: submitted.append(ex))
+    argv = ["--launcher", "slurm", "--root", str(tmp_path / "runs"), "--tasks", "hammer"]
+    argv += ["--controllers", "torque", "--algorithms", "ppo", "--seeds", "0"]
+    extra = ["--slurm-extra", "account=proj7,qos=low", "--slurm-extra", "constraint=avx2"]
+    assert sweep.main([*argv, *extra]) == 0
+    (executor,) = submitted
+    script = executor._executor._make_submission_file_text("true", "uid")
+    for line in ("#SBATCH --account=proj7", "#SBATCH --qos=low", "#SBATCH --constraint=avx2"):
+        assert line in script.splitlines(), script
+    with pytest.raises(SystemExit) as exit_info:
+        sweep.main([*argv, "--slurm-extra", "account"])
+    assert exit_info.value.code == 2
+    assert "--slurm-extra takes key=value items" in capsys.readouterr().err

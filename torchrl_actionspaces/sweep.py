@@ -521,8 +521,10 @@ def slurm_executor(
     mem_gb: float = 4.0,
     array_parallelism: int = 256,
     max_requeues: int = 10,
+    extra: dict[str, str] | None = None,
 ) -> submitit.AutoExecutor:
-    """A submitit executor for the Slurm cluster this runs on (submitit's logs in `folder`)."""
+    """A submitit executor for the Slurm cluster this runs on (submitit's logs in `folder`);
+    `extra` are further `#SBATCH --key=value` lines (account, qos, constraint, ...)."""
     executor = submitit.AutoExecutor(
         folder=folder, cluster="slurm", slurm_max_num_timeout=max_requeues
     )
@@ -533,8 +535,22 @@ def slurm_executor(
         mem_gb=mem_gb,
         slurm_partition=partition,
         slurm_array_parallelism=array_parallelism,
+        slurm_additional_parameters=dict(extra or {}),
     )
     return executor
+
+
+def parse_slurm_extra(texts: Sequence[str]) -> dict[str, str]:
+    """`--slurm-extra` values ("account=proj,qos=low", repeatable) as sbatch parameters."""
+    extra = {}
+    for item in ",".join(texts).split(","):
+        key, sep, value = item.strip().partition("=")
+        if not (sep and key.strip() and value.strip()):
+            raise InputError(
+                f"--slurm-extra takes key=value items, e.g. account=proj, got {item!r}"
+            )
+        extra[key.strip().removeprefix("--")] = value.strip()
+    return extra
 
 
 def launch_submitit(specs: list[RunSpec], executor: submitit.Executor) -> list[submitit.Job]:
@@ -595,6 +611,13 @@ def main(argv: list[str] | None = None) -> int:
     slurm.add_argument("--mem", type=float, default=4.0, help="GB per run")
     slurm.add_argument("--array-parallelism", type=int, default=256)
     slurm.add_argument("--max-requeues", type=int, default=10, help="timeouts before giving up")
+    slurm.add_argument(
+        "--slurm-extra",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE,...",
+        help="further sbatch parameters, e.g. account=proj,qos=low (repeatable)",
+    )
     args = parser.parse_args(argv)
 
     try:
@@ -606,6 +629,7 @@ def main(argv: list[str] | None = None) -> int:
             overrides[:0] = ["stop_at_criterion=true", "exit_on_agent_stop=true"]
             if not any(item.partition("=")[0] == "profile" for item in overrides):
                 overrides.insert(0, f"profile={STUDY_PROFILE}")
+        slurm_extra = parse_slurm_extra(args.slurm_extra) if args.slurm_extra else {}
         specs = plan(
             args.root,
             parse_list(args.tasks, tuple(TASKS), "task"),
@@ -642,6 +666,7 @@ def main(argv: list[str] | None = None) -> int:
                 mem_gb=args.mem,
                 array_parallelism=args.array_parallelism,
                 max_requeues=args.max_requeues,
+                extra=slurm_extra,
             )
         except RuntimeError as error:  # submitit: no Slurm here
             print(f"error: {error}", file=sys.stderr)
