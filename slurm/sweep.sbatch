@@ -1,11 +1,15 @@
 #!/bin/bash
-# One recipe run per array task, from a file of run commands (one per line), e.g.
+# One cell's recipe process per array task, from a file of run commands (one per line:
+# a cell's pending seeds, trained side by side), e.g.
 #
 #   python -m torchrl_actionspaces.sweep --root runs/study --write-commands runs/study/commands.txt
 #   sbatch --array=1-$(wc -l < runs/study/commands.txt)%100 slurm/sweep.sbatch runs/study/commands.txt
 #
-# Array task k runs line k. A run already complete is skipped; one with a checkpoint
-# continues with resume=true. Its output goes to run.log in its run directory.
+# Array task k runs line k as the sweep would. Its seeds live in output_dir/seed<j>:
+# those already complete are skipped, the others go on together (resume=true when they
+# have checkpoints), and when the process exits to regroup (exit_on_agent_stop: a seed
+# stopped at the criterion) the seeds it left go on at once. Output is appended to the
+# cell's run_seeds<...>.log, as the sweep's.
 # Timeout: 120 s before the limit this shell gets USR1, stops the run (SIGTERM: it writes
 # a checkpoint and exits) and requeues the task, which then resumes. Preemption: Slurm
 # sends SIGTERM to the run as well (it checkpoints) and, with --requeue, runs the task again.
@@ -23,39 +27,68 @@ commands=${1:?usage: sbatch --array=1-N slurm/sweep.sbatch COMMANDS_FILE}
 line=$(sed -n "${SLURM_ARRAY_TASK_ID}p" "$commands")
 [ -n "$line" ] || { echo "no command on line ${SLURM_ARRAY_TASK_ID} of $commands"; exit 1; }
 python=${line%% *}
-run_dir=$(grep -o 'output_dir=[^ ]*' <<<"$line" | cut -d= -f2-)
+cell_dir=$(grep -o 'output_dir=[^ ]*' <<<"$line" | cut -d= -f2-)
 frames=$(grep -o 'total_frames=[0-9]*' <<<"$line" | cut -d= -f2-)
+seeds=$(grep -o 'seeds=[^ ]*' <<<"$line" | cut -d= -f2-)
 
-if "$python" - "$run_dir/summary.json" "$frames" <<'EOF'
-import json, sys
-try:
-    summary = json.load(open(sys.argv[1]))
-except OSError:
-    sys.exit(1)
-sys.exit(0 if summary["complete"] and summary["total_frames"] >= int(sys.argv[2]) else 1)
+# The next seeds to train together and whether they resume ("1,3 true"), or nothing
+# when every seed is complete: the sweep's rule (sweep.seed_state), one group at a time.
+next_group() {
+    "$python" - "$cell_dir" "$frames" "$seeds" <<'EOF'
+import sys
+from pathlib import Path
+
+from torchrl_actionspaces.config import parse_seeds
+from torchrl_actionspaces.sweep import checkpoint_frames, seed_state
+
+cell, frames = Path(sys.argv[1]), int(sys.argv[2])
+groups = {}
+for seed in parse_seeds(sys.argv[3]):
+    state = seed_state(cell / f"seed{seed}", frames)
+    if state == "resume":
+        groups.setdefault(checkpoint_frames(cell / f"seed{seed}"), []).append(seed)
+    elif state == "fresh":
+        groups.setdefault("fresh", []).append(seed)
+for key, group in groups.items():
+    print(",".join(map(str, group)), "false" if key == "fresh" else "true")
+    break
 EOF
-then
-    echo "complete, skipped: $run_dir"
-    exit 0
-fi
-resume=false
-compgen -G "$run_dir/checkpoints/ckpt_*.pt" >/dev/null && resume=true
-mkdir -p "$run_dir"
+}
 
+pid=""
 timeout_soon() {
-    kill -TERM "$pid"
-    wait "$pid"
+    if [ -n "$pid" ]; then
+        kill -TERM "$pid"
+        wait "$pid"
+    fi
     scontrol requeue "${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}"
     exit 0
 }
 preempted() {
-    wait "$pid"  # the run got the same SIGTERM and is writing its checkpoint
+    [ -z "$pid" ] || wait "$pid"  # the run got the same SIGTERM and is writing its checkpoint
     exit 143
 }
 trap timeout_soon USR1
 trap preempted TERM
 
-echo "# $(date '+%Y-%m-%d %H:%M:%S') slurm ${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}: $line resume=$resume" >>"$run_dir/run.log"
-eval "exec $line resume=$resume" >>"$run_dir/run.log" 2>&1 &
-pid=$!
-wait "$pid"
+previous=""
+while group=$(next_group) && [ -n "$group" ]; do
+    read -r run_seeds resume <<<"$group"
+    log="$cell_dir/run_seeds${run_seeds//,/_}.log"
+    if [ "$run_seeds" = "$previous" ]; then  # it exited 0 and left them as they were
+        echo "seeds $run_seeds of $cell_dir did not complete, see $log"
+        exit 1
+    fi
+    previous=$run_seeds
+    mkdir -p "$cell_dir"
+    command="$(sed "s/ seeds=[^ ]*/ seeds=$run_seeds/" <<<"$line") resume=$resume"
+    echo "# $(date '+%Y-%m-%d %H:%M:%S') slurm ${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}:" \
+        "$command" >>"$log"
+    eval "exec $command" >>"$log" 2>&1 &
+    pid=$!
+    wait "$pid"
+    status=$?
+    pid=""
+    [ "$status" -eq 0 ] || exit "$status"
+done
+[ -n "$previous" ] || echo "complete, skipped: $cell_dir (seeds $seeds)"
