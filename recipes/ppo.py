@@ -25,7 +25,12 @@ from torchrl_actionspaces.algorithms.ppo import (
     ppo_agents_loss,
 )
 from torchrl_actionspaces.cli import run_cli
-from torchrl_actionspaces.config import check_positive, config_seeds, recipe_config
+from torchrl_actionspaces.config import (
+    check_positive,
+    config_seeds,
+    recipe_config,
+    recipe_help,
+)
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.make import make_collector, make_training_env
 from torchrl_actionspaces.runs import AgentRuns, EnvState, seed_everything, stable_mask
@@ -34,11 +39,15 @@ from torchrl_actionspaces.video import TrainingVideo
 LOSS_TERMS = ("loss_objective", "loss_entropy", "loss_critic")
 
 
-def main(argv: list[str]) -> list[dict]:
-    """Train one agent per seed; return each seed's summary."""
+def main(argv: list[str]) -> list[dict] | int:
+    """Train one agent per seed; return each seed's summary (--help: the settings)."""
     # --- settings ---------------------------------------------------------------------
+    if {"-h", "--help"} & set(argv):
+        print(recipe_help(__file__, __doc__))
+        return 0
     cfg = recipe_config(Path(__file__).with_suffix(".yaml"), argv, algorithm="ppo")
-    check_positive(cfg, "frames_per_batch", "num_envs", "epochs", "num_minibatches")
+    check_positive(cfg, "frames_per_batch", "num_envs", "epochs", "num_minibatches", "lr")
+    check_positive(cfg, "hidden", "clip_epsilon", "max_grad_norm")
     if cfg["frames_per_batch"] % cfg["num_envs"]:
         raise InputError("frames_per_batch must be a multiple of num_envs")
     seeds = config_seeds(cfg)

@@ -27,7 +27,12 @@ from torchrl_actionspaces.algorithms.sac import (
     sac_agents_loss,
 )
 from torchrl_actionspaces.cli import run_cli
-from torchrl_actionspaces.config import check_positive, config_seeds, recipe_config
+from torchrl_actionspaces.config import (
+    check_positive,
+    config_seeds,
+    recipe_config,
+    recipe_help,
+)
 from torchrl_actionspaces.defaults import default_reward_scale
 from torchrl_actionspaces.make import make_collector, make_training_env
 from torchrl_actionspaces.runs import AgentRuns, EnvState, seed_everything, stable_mask
@@ -36,11 +41,15 @@ from torchrl_actionspaces.video import TrainingVideo
 LOSS_TERMS = ("loss_actor", "loss_qvalue", "loss_value", "loss_alpha")
 
 
-def main(argv: list[str]) -> list[dict]:
-    """Train one agent per seed; return each seed's summary."""
+def main(argv: list[str]) -> list[dict] | int:
+    """Train one agent per seed; return each seed's summary (--help: the settings)."""
     # --- settings ---------------------------------------------------------------------
+    if {"-h", "--help"} & set(argv):
+        print(recipe_help(__file__, __doc__))
+        return 0
     cfg = recipe_config(Path(__file__).with_suffix(".yaml"), argv, algorithm="sac")
-    check_positive(cfg, "frames_per_batch", "num_envs", "batch_size", "buffer_size")
+    check_positive(cfg, "frames_per_batch", "num_envs", "batch_size", "buffer_size", "lr")
+    check_positive(cfg, "hidden", "tau", "alpha_init", "log_interval")
     reward_scale = cfg["reward_scale"] or default_reward_scale(cfg["task"], "sac")
     seeds = config_seeds(cfg)
     num_agents = len(seeds)

@@ -6,6 +6,7 @@ import sys
 
 import pytest
 import torch
+import yaml
 from tensordict import TensorDict
 from test_recipes import RECIPES, SMALL, recipe
 
@@ -49,6 +50,10 @@ def cli_error(capsys, main, argv: list[str], prog: str = "ppo.py") -> str:
             "physics_steps_per_substep must be a positive integer, got 0",
         ),
         ("sac", ["window=0"], "window must be positive, got 0"),
+        ("ppo", ["lr=-1"], "lr must be positive, got -1.0"),
+        ("ppo", ["clip_epsilon=0"], "clip_epsilon must be positive, got 0.0"),
+        ("sac", ["lr=-3e-4"], "lr must be positive, got -0.0003"),
+        ("sac", ["tau=0"], "tau must be positive, got 0.0"),
     ],
 )
 def test_bad_recipe_input_is_one_line_and_exit_2(tmp_path, capsys, name, argv, message):
@@ -56,6 +61,28 @@ def test_bad_recipe_input_is_one_line_and_exit_2(tmp_path, capsys, name, argv, m
     error = cli_error(capsys, main, [*SMALL[name], f"output_dir={tmp_path}", *argv], f"{name}.py")
     assert error.startswith(message), error
     assert not list(tmp_path.glob("**/summary.json"))
+
+
+@pytest.mark.parametrize("name", ["ppo", "sac"])
+def test_recipe_help_lists_every_setting_with_its_default_and_comment(tmp_path, capsys, name):
+    """--help (or -h) prints usage and one line per setting of the recipe's yaml, nested
+    ones dotted: key=default, then its comment; it trains nothing."""
+    assert recipe(name).main(["--help", f"output_dir={tmp_path}"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"usage: {name}.py [key=value ...]")
+    with open(RECIPES / f"{name}.yaml") as f:
+        defaults = yaml.safe_load(f)
+    keys = [k for k, v in defaults.items() if not isinstance(v, dict) or not v]
+    keys += [f"logger.{k}" for k in defaults["logger"]]
+    settings = [line.split()[0] for line in out.splitlines() if line.startswith("  ")]
+    assert [s.partition("=")[0] for s in settings] == keys
+    lines = {line.split()[0]: line for line in out.splitlines() if line.startswith("  ")}
+    assert lines["logger.backend=csv"].endswith("csv | wandb (offline) | none")
+    assert "exit_on_agent_stop=false" in lines and lines["exit_on_agent_stop=false"].endswith(
+        "(the sweep resumes them as fewer agents, which is cheaper)"
+    )
+    assert recipe(name).main(["-h"]) == 0 and capsys.readouterr().out == out
+    assert not list(tmp_path.iterdir())
 
 
 def test_resume_without_checkpoint_is_bad_input(tmp_path, capsys):

@@ -285,3 +285,39 @@ def _get(cfg: Config, key: str, missing: Any = None) -> Any:
             return missing
         node = node[part]
     return node
+
+
+def config_help(path: str | Path) -> str:
+    """Every setting of the YAML file at `path` as `key=default  comment`, one line each
+    (a comment continued on the next lines joined to it), nested keys dotted."""
+    lines: list[list[str]] = []  # [key=default, comment]
+    sections: list[tuple[int, str]] = []  # (indent, name) of the open sections
+    for raw in Path(path).read_text().splitlines():
+        text, _, comment = raw.partition("#")
+        indent, comment = len(raw) - len(raw.lstrip()), comment.strip()
+        if not text.strip():
+            if comment and indent and lines:  # an indented comment line goes on
+                lines[-1][1] = f"{lines[-1][1]} {comment}".strip()
+            continue
+        key, _, value = text.strip().partition(":")
+        sections = [(i, name) for i, name in sections if i < indent]
+        if not value.strip():  # a section: its keys follow, indented
+            sections.append((indent, key))
+            continue
+        dotted = ".".join([*(name for _, name in sections), key])
+        lines.append([f"{dotted}={value.strip()}", comment])
+    width = max(len(setting) for setting, _ in lines)
+    return "\n".join(f"  {setting:<{width}}  {comment}".rstrip() for setting, comment in lines)
+
+
+def recipe_help(script: str | Path, doc: str) -> str:
+    """A recipe's `--help`: usage, the first paragraph of its docstring `doc`, and its
+    settings with their defaults (`config_help` of the YAML file beside it)."""
+    script = Path(script)
+    summary = " ".join(doc.strip().split("\n\n")[0].split())
+    return (
+        f"usage: {script.name} [key=value ...]\n\n{summary}\n\n"
+        f"settings (key=default, from {script.with_suffix('.yaml').name}; the profile's "
+        "values replace some defaults per cell):\n"
+        f"{config_help(script.with_suffix('.yaml'))}"
+    )
