@@ -8,7 +8,7 @@ from gymnasium.utils.env_checker import check_env
 from tensordict import TensorDict
 
 from torchrl_actionspaces import CONTROLLERS, TASKS, make_env
-from torchrl_actionspaces.gymnasium_envs import env_id
+from torchrl_actionspaces.gymnasium_envs import ActionSpaceEnv, env_id
 
 
 @pytest.mark.parametrize("task", list(TASKS))
@@ -16,7 +16,7 @@ from torchrl_actionspaces.gymnasium_envs import env_id
 def test_every_cell_is_registered_and_passes_the_checker(task, controller):
     """gymnasium's checker (uniform random actions over the box) passes for every cell;
     with SAC's bounds for torque, whose PPO box is meant for clipped Gaussian noise."""
-    algorithm = "sac" if controller == "torque" else None
+    algorithm = "sac" if controller == "torque" else "ppo"
     env = gymnasium.make(env_id(task, controller), algorithm=algorithm)
     check_env(env.unwrapped, skip_render_check=True)
 
@@ -42,3 +42,26 @@ def test_gymnasium_and_torchrl_envs_agree_step_for_step(task, controller):
         assert reward == pytest.approx(out["reward"].item(), rel=1e-5, abs=1e-6)
         assert info["metric"] == pytest.approx(out["metric"].item(), rel=1e-5, abs=1e-6)
         assert not terminated and truncated == (k == steps - 1)
+
+
+def test_rgb_array_rendering_works_with_gymnasiums_frame_wrappers():
+    """render_mode="rgb_array" is declared (10 fps, the policy's rate): render() is the
+    task camera's picture, gymnasium's checker accepts it, and RenderCollection (a
+    wrapper that collects a frame per step, as RecordVideo does) gets one per step,
+    each showing the arm where it is. Without a render mode, render() is None."""
+    env = gymnasium.make(env_id("hammer", "torque"), algorithm="sac", render_mode="rgb_array")
+    assert env.metadata["render_modes"] == ["rgb_array"] and env.metadata["render_fps"] == 10
+    check_env(env.unwrapped)
+    collected = gymnasium.wrappers.RenderCollection(env)
+    collected.reset(seed=0)
+    for _ in range(3):
+        collected.step(collected.action_space.high)  # the arm swings
+    frames = collected.render()
+    assert len(frames) == 4 and frames[0].shape == (360, 480, 3) and frames[0].dtype == np.uint8
+    assert frames[0].std() > 10 and np.abs(frames[3].astype(int) - frames[0]).max() > 30
+    np.testing.assert_array_equal(env.unwrapped.base.render(0), frames[3])
+    collected.close()
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert gymnasium.make(env_id("hammer", "torque")).unwrapped.render() is None
+    with pytest.raises(ValueError, match="unknown render_mode 'ansi'"):
+        ActionSpaceEnv("hammer", "torque", render_mode="ansi")

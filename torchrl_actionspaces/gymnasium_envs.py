@@ -7,7 +7,9 @@ and other gymnasium tools. Importing this module registers one id per cell:
 A step is one 10 Hz policy action run through the controller over 10 substeps, on the
 same base env and controller code as `make_env` (one world, raw arrays, no TensorDict).
 Episodes end by truncation at the task's time limit; `info` carries the task `metric`
-and the `unstable` flag.
+and the `unstable` flag. With `render_mode="rgb_array"`, `env.render()` is the task
+camera's picture (offscreen OpenGL: MUJOCO_GL=egl or osmesa), so gymnasium's wrappers
+that record frames (RecordVideo, RenderCollection) work.
 """
 
 from __future__ import annotations
@@ -17,8 +19,8 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from torchrl_actionspaces.defaults import controller_defaults
 from torchrl_actionspaces.envs import TASKS
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.make import make_env
 from torchrl_actionspaces.transforms import CONTROLLERS
 
@@ -41,28 +43,30 @@ def env_id(task: str, controller: str) -> str:
 class ActionSpaceEnv(gymnasium.Env):
     """One world of `task` driven through `controller`; settings as for `make_env`.
 
-    `algorithm` ("ppo" or "sac") applies that algorithm's controller defaults (action
-    bound, and for SAC with inverse dynamics scale and Kp) beneath `settings`; without
-    it the controller's own defaults (PPO's) apply. The PPO torque box (joint 1 up to
+    `algorithm` ("ppo", the default, or "sac") selects that algorithm's controller
+    defaults (action bound, and for SAC with inverse dynamics scale and Kp) beneath
+    `settings`, as `make_env` does. The PPO torque box (joint 1 up to
     300 N m) is meant to be clipped Gaussian noise of std 2.2 N m: sampled uniformly it
     spins the light wrist past the stability limit within a step.
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(
         self,
         task: str,
         controller: str,
         seed: int | None = None,
-        algorithm: str | None = None,
+        algorithm: str = "ppo",
         render_mode: str | None = None,
         **settings,
     ) -> None:
-        self.render_mode = render_mode  # accepted for wrappers that pass one; no render()
-        if algorithm is not None:
-            settings = {**controller_defaults(controller, algorithm), **settings}
-        transformed = make_env(task, controller, num_envs=1, seed=seed, **settings)
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise InputError(f"unknown render_mode {render_mode!r}; valid: rgb_array (or None)")
+        self.render_mode = render_mode
+        transformed = make_env(
+            task, controller, num_envs=1, seed=seed, algorithm=algorithm, **settings
+        )
         self.base = transformed.base_env
         self.controller = transformed.transform
         size = self.base.observation_size
@@ -87,6 +91,18 @@ class ActionSpaceEnv(gymnasium.Env):
         info = {"metric": float(out["metric"][0]), "unstable": bool(out["unstable"][0])}
         obs = out["observation"][0].astype(np.float32)
         return obs, float(out["reward"][0]), False, bool(out["finished"][0]), info
+
+    def render(self) -> np.ndarray | None:
+        """The world from the task's camera, uint8 RGB (360, 480, 3), with
+        render_mode="rgb_array"; None (with a warning) without a render mode."""
+        if self.render_mode is None:
+            gymnasium.logger.warn('render() needs the env made with render_mode="rgb_array"')
+            return None
+        return self.base.render(0)
+
+    def close(self) -> None:
+        """Release the renderer (its OpenGL context), if one was made."""
+        self.base.close(raise_if_closed=False)
 
 
 for _task in TASKS:

@@ -36,14 +36,17 @@ def make_env(
     num_envs: int = 1,
     seed: int | None = None,
     device: str | torch.device = "cpu",
+    algorithm: str = "ppo",
     **settings,
 ) -> TransformedEnv:
     """`TransformedEnv(<Task>Env(num_envs), <Controller>(...))`, the controller first.
 
-    `settings` go to the task env or the controller, whichever takes the name (for
-    example `hole_clearance_m=0.007`, `physics_steps_per_substep=5`, `bound=1.0`,
-    `mass_scale=1.1`). Unknown names, and settings a controller cannot take, raise
-    InputError (a ValueError) listing the valid ones.
+    `algorithm` ("ppo" or "sac") selects the controller's defaults for it (the action
+    bound, and for SAC with inverse dynamics scale and Kp: `defaults.controller_defaults`)
+    beneath `settings`. `settings` go to the task env or the controller, whichever takes
+    the name (for example `hole_clearance_m=0.007`, `physics_steps_per_substep=5`,
+    `bound=1.0`, `mass_scale=1.1`). Unknown names, and settings a controller cannot take,
+    raise InputError (a ValueError) listing the valid ones.
     """
     if task not in TASKS:
         raise InputError(f"unknown task {task!r}; valid tasks: {', '.join(TASKS)}")
@@ -51,6 +54,7 @@ def make_env(
         raise InputError(
             f"unknown controller {controller!r}; valid controllers: {', '.join(CONTROLLERS)}"
         )
+    settings = {**controller_defaults(controller, algorithm), **settings}
     env_cls, ctrl_cls = TASKS[task], CONTROLLERS[controller]
     env_keys = _keywords(env_cls) - {"seed", "device"}
     ctrl_keys = _keywords(ctrl_cls)
@@ -88,17 +92,13 @@ def make_training_env(cfg: dict, algorithm: str, seeds: list[int] | None = None)
             "obs_norm=true normalises over every world of the env, so it would mix the "
             "agents' statistics: train one seed per process with obs_norm"
         )
-    settings = {
-        **controller_defaults(cfg["controller"], algorithm),
-        **cfg["controller_settings"],
-        **cfg["env_settings"],
-    }
     env = make_env(
         cfg["task"],
         cfg["controller"],
         num_envs=cfg["num_envs"] * len(seeds),
         seed=seeds,
-        **settings,
+        algorithm=algorithm,
+        **{**cfg["controller_settings"], **cfg["env_settings"]},
     )
     env.append_transform(RewardSum())
     if cfg["obs_norm"]:
