@@ -4,9 +4,12 @@ import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
+from torchrl.envs import Compose, RewardSum, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
 from torchrl_actionspaces import CONTROLLERS, TASKS, make_env
+from torchrl_actionspaces.defaults import controller_defaults
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.transforms import ControllerTransform
 
 COMBOS = [(t, c) for t in TASKS for c in CONTROLLERS]
@@ -170,3 +173,48 @@ def test_reward_aggregation_takes_torchrl_multiaction_names(aggregation):
     np.testing.assert_allclose(td["next", "reward"][:, 0].numpy(), expected, rtol=1e-6)
     with pytest.raises(ValueError, match="valid: sum, mean, last"):
         make_env("hammer", "joint_pd", reward_aggregation="stack")
+
+
+@pytest.mark.parametrize("controller", list(CONTROLLERS))
+def test_algorithm_selects_the_controllers_defaults(controller):
+    """make_env(..., algorithm="sac") has SAC's action bounds (and for inverse dynamics
+    SAC's scale and Kp); the default is PPO's, and a setting given overrides either."""
+    for algorithm in ("ppo", "sac"):
+        expected = controller_defaults(controller, algorithm)
+        env = make_env("hammer", controller, algorithm=algorithm)
+        high = env.action_spec.space.high[0].numpy()
+        np.testing.assert_allclose(high[: np.size(expected["bound"])], expected["bound"], 1e-6)
+        for name in expected.keys() - {"bound"}:
+            assert getattr(env.transform, name) == expected[name], name
+    default = make_env("hammer", controller).action_spec.space.high
+    assert torch.equal(
+        default, make_env("hammer", controller, algorithm="ppo").action_spec.space.high
+    )
+    bound = make_env("hammer", controller, algorithm="sac", bound=0.3).action_spec.space.high
+    assert torch.all(bound[0, :6] == 0.3)
+    with pytest.raises(ValueError, match="unknown algorithm 'a2c'; valid algorithms: ppo, sac"):
+        make_env("hammer", controller, algorithm="a2c")
+
+
+def test_a_second_controller_is_refused():
+    """Two controllers on one env (in a Compose, appended, or inserted) raise, naming
+    both; other transforms stack with a controller as before."""
+    base = TASKS["hammer"](1)
+    pd, impedance = CONTROLLERS["joint_pd"], CONTROLLERS["impedance"]
+    with pytest.raises(InputError, match="an env takes one controller, got .*JointPDController"):
+        TransformedEnv(base, Compose(pd(), impedance()))
+    with pytest.raises(InputError, match="ImpedanceController"):
+        make_env("hammer", "joint_pd").append_transform(impedance())
+    with pytest.raises(InputError, match="ImpedanceController"):
+        make_env("hammer", "joint_pd").insert_transform(0, impedance())
+    env = TransformedEnv(TASKS["hammer"](1), Compose(pd(), RewardSum()))
+    assert env.rollout(3).shape == (1, 3)
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA works here")
+def test_cuda_without_cuda_says_what_to_install():
+    with pytest.raises(InputError, match="needs a CUDA build of torch|finds no GPU") as error:
+        make_env("hammer", "torque", device="cuda")
+    assert "device='cpu'" in str(error.value)
+    if torch.version.cuda is None:
+        assert "install torch built for your CUDA version" in str(error.value)

@@ -50,6 +50,29 @@ _STATE_INTEGRATION = int(mujoco.mjtState.mjSTATE_INTEGRATION)
 REWARD_AGGREGATIONS = ("sum", "mean", "last")
 
 
+def _usable_device(device: str | torch.device) -> torch.device:
+    """`device` as a torch.device; InputError saying what to install when this torch
+    build or machine cannot use it (CUDA on a CPU-only build, or without a GPU)."""
+    try:
+        device = torch.device(device)
+    except (RuntimeError, TypeError) as error:
+        raise InputError(f"unknown device {device!r}: {error}") from None
+    if device.type == "cuda" and not torch.cuda.is_available():
+        if torch.version.cuda is None:
+            raise InputError(
+                f"device={str(device)!r} needs a CUDA build of torch, and this one "
+                f"({torch.__version__}) is CPU only: install torch built for your CUDA "
+                "version (pip install torch from the CUDA index the PyTorch install page "
+                "names) and an NVIDIA driver, or use device='cpu'"
+            )
+        raise InputError(
+            f"device={str(device)!r} but torch {torch.__version__} (CUDA "
+            f"{torch.version.cuda}) finds no GPU: check the NVIDIA driver (nvidia-smi), "
+            "or use device='cpu'"
+        )
+    return device
+
+
 class ArmTaskEnv(EnvBase):
     """Batched iiwa task env taking joint torques for one 100 Hz substep.
 
@@ -138,7 +161,7 @@ class ArmTaskEnv(EnvBase):
         for part, value in friction.items():
             if value is not None and not value >= 0:
                 raise ValueError(f"{part}_friction must be non-negative, got {value}")
-        super().__init__(device=device, batch_size=torch.Size([num_envs]))
+        super().__init__(device=_usable_device(device), batch_size=torch.Size([num_envs]))
         self.num_envs = num_envs
         self.physics_steps_per_substep = physics_steps_per_substep
         self.unstable_speed_rad_s = float(unstable_speed_rad_s)

@@ -39,7 +39,7 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite, TensorSpec
-from torchrl.envs import Transform
+from torchrl.envs import Compose, Transform, TransformedEnv
 
 from torchrl_actionspaces.envs.base import SUBSTEP_DT_S, ArmTaskEnv, check_finite, check_float
 from torchrl_actionspaces.errors import InputError
@@ -343,6 +343,20 @@ def simulation_matches(simulated: mujoco.MjModel, own: mujoco.MjModel) -> bool:
     return bool(same and not attached.any())
 
 
+def _env_transforms(container) -> list[Transform]:
+    """The transforms in a transform's `container`: a Compose (the transforms in it), or
+    a TransformedEnv (its transform); those inside a Compose included."""
+    found = []
+    todo = [container.transform if isinstance(container, TransformedEnv) else container]
+    while todo:
+        transform = todo.pop()
+        if isinstance(transform, Compose):
+            todo += list(transform.transforms)
+        elif isinstance(transform, Transform):
+            found.append(transform)
+    return found
+
+
 class ControllerTransform(Transform):
     """Base class: turns a policy action into joint torques over `substeps` substeps.
 
@@ -563,6 +577,18 @@ class ControllerTransform(Transform):
     # --- TorchRL plumbing -------------------------------------------------------------
     def set_container(self, container) -> None:
         super().set_container(container)
+        others = [
+            other
+            for other in _env_transforms(container)
+            if isinstance(other, ControllerTransform) and other is not self
+        ]
+        if others:
+            names = " and ".join(type(t).__name__ for t in (*others, self))
+            raise InputError(
+                f"an env takes one controller, got {names}: a controller turns the "
+                "policy's action into joint torques, so a second would take the first's "
+                "torques for its actions; stack other transforms, not controllers"
+            )
         base = getattr(container, "base_env", None)
         if isinstance(base, ArmTaskEnv):
             self._bind_to(base)
