@@ -98,8 +98,19 @@ def run_dir_holder(seed_dir: Path) -> str | None:
         return None
 
 
-def make_logger(backend: str, output_dir: Path, exp_name: str, project: str):
-    """A TorchRL logger writing into `output_dir` (wandb strictly offline), or None."""
+def make_logger(
+    backend: str,
+    output_dir: Path,
+    exp_name: str,
+    project: str,
+    *,
+    group: str | None = None,
+    name: str | None = None,
+    config: dict[str, Any] | None = None,
+):
+    """A TorchRL logger writing into `output_dir`, or None. wandb runs strictly offline,
+    one run per call (several can be open in one process: one per seed), named `name`
+    (default `exp_name`) in `group`, with `config` as its hyperparameters."""
     if backend == "none":
         return None
     if backend == "csv":
@@ -111,7 +122,16 @@ def make_logger(backend: str, output_dir: Path, exp_name: str, project: str):
         os.environ.setdefault("WANDB_SILENT", "true")
         from torchrl.record.loggers import WandbLogger
 
-        return WandbLogger(exp_name, offline=True, save_dir=str(output_dir), project=project)
+        return WandbLogger(
+            exp_name,
+            offline=True,
+            save_dir=str(output_dir),
+            project=project,
+            name=name or exp_name,
+            group=group,
+            config=config,
+            reinit="create_new",
+        )
     raise InputError(f"unknown logger.backend {backend!r}; valid: {', '.join(LOGGER_BACKENDS)}")
 
 
@@ -332,18 +352,9 @@ class AgentRuns:
         self.exp_names = [
             f"{algorithm}_{cfg['task']}_{cfg['controller']}_seed{seed}" for seed in self.seeds
         ]
-        self.loggers = []
-        for seed, seed_dir, name in zip(self.seeds, self.seed_dirs, self.exp_names, strict=True):
-            (seed_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
-            with open(seed_dir / "config.yaml", "w") as f:
-                yaml.safe_dump(
-                    {"algorithm": algorithm, **cfg, "seed": seed, "seeds": self.seeds},
-                    f,
-                    sort_keys=False,
-                )
-            self.loggers.append(
-                make_logger(cfg["logger"]["backend"], seed_dir, name, cfg["logger"]["project"])
-            )
+        self.loggers: list = [None] * self.num_agents
+        if not cfg["resume"]:  # a resumed run writes them once its checkpoints have loaded
+            self._open()
         also = tuple(cfg.get("also_windows") or ())
         self.trackers = [EpisodeTracker(cfg["window"], cfg["criterion"], also) for _ in self.seeds]
         self.frames = 0  # environment steps per agent
@@ -356,6 +367,23 @@ class AgentRuns:
         self.code = code_version()  # the commit each summary records
         self.regrouping = False  # exiting so that the sweep resumes the rest as fewer agents
         self._progress: tqdm | None = None
+
+    def _open(self) -> None:
+        """Write each seed's config.yaml and start its logger."""
+        for k, (seed, seed_dir) in enumerate(zip(self.seeds, self.seed_dirs, strict=True)):
+            (seed_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+            config = {"algorithm": self.algorithm, **self.cfg, "seed": seed, "seeds": self.seeds}
+            with open(seed_dir / "config.yaml", "w") as f:
+                yaml.safe_dump(config, f, sort_keys=False)
+            self.loggers[k] = make_logger(
+                self.cfg["logger"]["backend"],
+                seed_dir,
+                self.exp_names[k],
+                self.cfg["logger"]["project"],
+                group=f"{self.algorithm}/{self.cfg['task']}/{self.cfg['controller']}",
+                name=f"seed{seed}",
+                config=config,
+            )
 
     @property
     def active(self) -> list[int]:
@@ -452,6 +480,7 @@ class AgentRuns:
         for tracker, payload in zip(self.trackers, payloads, strict=True):
             tracker.load_state_dict(payload["tracker"])
         set_rng_state(payloads[0]["rng"])
+        self._open()
 
     def checkpoint_due(self) -> bool:
         return self.frames - self._last_checkpoint >= self.cfg["checkpoint_interval"]
@@ -570,6 +599,8 @@ class AgentRuns:
                 json.dump(summary, f, indent=2)
             os.replace(tmp, self.seed_dirs[k] / "summary.json")
             self.finished[k] = True
+            if self.loggers[k] is not None:
+                self.loggers[k].close()  # a wandb run is finished: its files are complete
             self._locks[k].close()  # its bookkeeping is over: the seed is free
             self.summaries[k] = summary
             summaries.append(summary)
