@@ -257,9 +257,10 @@ def recipe_config(path: str | Path, overrides: list[str], algorithm: str) -> Con
                 "resume those seeds one at a time (seeds=...)"
             )
     cfg = copy.deepcopy(defaults)
-    for key in cfg:
+    for key, default in cfg.items():
         if key in run and key not in ("seed", "seeds"):
-            cfg[key] = run[key]
+            nested = isinstance(default, dict) and key not in FREE_SECTIONS
+            cfg[key] = {**default, **run[key]} if nested else run[key]
     for item in overrides:
         key = item.partition("=")[0]
         if key.split(".")[0] in RESUME_MAY_CHANGE:
