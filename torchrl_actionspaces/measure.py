@@ -50,8 +50,10 @@ class EpisodeTracker:
     def __init__(
         self, window: int = 100, criterion: float = 0.8, also_windows: tuple[int, ...] = ()
     ) -> None:
-        if window < 1 or any(w < 1 for w in also_windows):
-            raise InputError(f"windows must be positive, got {window} and {list(also_windows)}")
+        if window < 1:
+            raise InputError(f"window must be positive, got {window}")
+        if any(w < 1 for w in also_windows):
+            raise InputError(f"also_windows must be positive, got {list(also_windows)}")
         self.window = window
         self.criterion = criterion
         self.also_windows = tuple(int(w) for w in also_windows if int(w) != window)
