@@ -106,10 +106,24 @@ class AgentGenerators:
     """One torch.Generator per agent, each continuing the stream a single-seed run would
     use: `start(k, seed)` seeds the global generator (the agent's networks are then built
     from it, as a single-seed recipe builds them), `fork(k)` hands the global state on to
-    agent k's own generator, which all of its later draws use."""
+    agent k's own generator, which all of its later draws use.
+
+    Pickled (or deep-copied), which happens only to send a policy to a collector's worker
+    process, it keeps only the number of agents: the copy draws from the receiving
+    process's global generator, which the collector's `set_seed` seeds differently in each
+    worker. (A torch.Generator pickles its state as a new tensor, which torch passes to a
+    spawned process as a file descriptor that is closed, and may be reused, before the
+    process starts, so the worker fails to unpickle it; and copied states would give every
+    worker the same noise.)"""
 
     def __init__(self, num_agents: int) -> None:
         self.generators = [torch.Generator() for _ in range(num_agents)]
+
+    def __getstate__(self) -> dict:
+        return {"num_agents": len(self)}
+
+    def __setstate__(self, state: dict) -> None:
+        self.generators = [torch.default_generator] * state["num_agents"]
 
     def __getitem__(self, k: int) -> torch.Generator:
         return self.generators[k]
