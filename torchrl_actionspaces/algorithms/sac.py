@@ -165,7 +165,17 @@ class SACAgentsPolicy(TensorDictModuleBase):
         self.generators = generators
         self.register_buffer("action_mid", mid, persistent=False)
         self.register_buffer("action_half", half, persistent=False)
-        self.warmup = False
+        # a buffer, so that collector worker processes share it with the policy's weights
+        self.register_buffer("warmup_flag", torch.zeros((), dtype=torch.bool), persistent=False)
+
+    @property
+    def warmup(self) -> bool:
+        """Uniform random actions (set by the recipe until learning starts)."""
+        return bool(self.warmup_flag)
+
+    @warmup.setter
+    def warmup(self, value: bool) -> None:
+        self.warmup_flag.fill_(value)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         obs = tensordict.get("observation")
