@@ -6,8 +6,9 @@ import inspect
 from functools import partial
 
 import torch
-from torchrl.collectors import Collector
+from torchrl.collectors import Collector, MultiAsyncCollector
 from torchrl.envs import RewardSum, TransformedEnv, VecNormV2
+from torchrl.weight_update import SharedMemWeightSyncScheme
 
 from torchrl_actionspaces.defaults import controller_defaults
 from torchrl_actionspaces.envs import TASKS
@@ -106,6 +107,23 @@ def make_training_env(cfg: dict, algorithm: str, seeds: list[int] | None = None)
     return env
 
 
+class WorkerCollector(MultiAsyncCollector):
+    """TorchRL's asynchronous collector with worker processes (`Collector(num_collectors=k)`),
+    the policy's weights (and buffers) shared in place, so the workers act with every
+    optimizer step as the in-process collector does, and its weight scheme shut down with
+    it. TorchRL leaves that to the scheme's `__del__`, which at interpreter exit waits for
+    a thread that cannot start: a run whose worker had failed hung instead of exiting."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        self.scheme = SharedMemWeightSyncScheme(atomic=False)
+        super().__init__(*args, weight_sync_schemes={"policy": self.scheme}, **kwargs)
+
+    def shutdown(self, *args, **kwargs) -> None:
+        """Stop the workers, then the weight scheme (also when construction failed)."""
+        super().shutdown(*args, **kwargs)
+        self.scheme.shutdown()
+
+
 def make_collector(
     cfg: dict,
     algorithm: str,
@@ -114,27 +132,33 @@ def make_collector(
     total_frames: int,
     num_agents: int = 1,
     **kwargs,
-) -> Collector:
+) -> Collector | WorkerCollector:
     """A TorchRL Collector for at most `total_frames` steps per agent (`cfg["frames_per_batch"]`
     per agent in each batch; a resumed run stops it at its budget): on `env` in this
-    process, or, for one agent, with `cfg["num_collectors"]` worker processes, each
-    building its own env with its own seed."""
+    process, or, for one agent, a WorkerCollector with `cfg["num_collectors"]` worker
+    processes, each building its own env and seeded differently (env and policy noise)."""
     workers = cfg["num_collectors"]
     if workers and num_agents > 1:
         raise InputError(
             "num_collectors > 0 (worker processes) trains one seed per process; "
             "use num_collectors=0 with several seeds"
         )
+    if workers and cfg["obs_norm"]:
+        raise InputError(
+            "obs_norm=true with num_collectors > 0: each worker would normalise with its own "
+            "statistics, which checkpoints and videos do not see; use num_collectors=0"
+        )
     frames_per_batch = cfg["frames_per_batch"] * num_agents
-    collector = Collector(
-        partial(make_training_env, cfg, algorithm) if workers else env,
-        policy,
-        frames_per_batch=frames_per_batch,
-        total_frames=max(total_frames * num_agents, frames_per_batch),
-        num_collectors=workers or None,
-        auto_register_policy_transforms=False,
+    settings = {
+        "frames_per_batch": frames_per_batch,
+        "total_frames": max(total_frames * num_agents, frames_per_batch),
+        "auto_register_policy_transforms": False,
         **kwargs,
+    }
+    if not workers:
+        return Collector(env, policy, **settings)
+    collector = WorkerCollector(
+        [partial(make_training_env, cfg, algorithm)] * workers, policy, **settings
     )
-    if workers:
-        collector.set_seed(cfg["seed"])
+    collector.set_seed(cfg["seed"])
     return collector
