@@ -37,20 +37,22 @@ def test_compact_records_give_the_same_table_in_a_few_kb(tmp_path):
 
 
 def test_compact_curve_is_the_full_rolling_score_at_its_rows(tmp_path):
-    """Every row of curve.csv is the full run's rolling score after that step (float32
-    precision), rows are at most one 10,000-step bin apart, the first row at the
-    criterion is kept, and the last row is the run's last episode."""
+    """Every row of curve.csv is the full run's rolling score at one of the episodes that
+    ended at its step (float32 precision), rows are at most one 10,000-step bin apart,
+    the episode at which the criterion was first reached is kept (its value at least the
+    criterion), and the last row is the run's last episode."""
     full, small = _copy(tmp_path)
     for seed_dir in sorted(small.glob("*/*/*/seed*")):
         reference = load_run(full / seed_dir.relative_to(small))
         run = load_run(seed_dir)
         steps, rolling = run.rolling()
         full_steps, full_rolling = reference.rolling()
-        index = np.searchsorted(full_steps, steps, side="right") - 1  # last at that step
-        np.testing.assert_array_equal(full_steps[index], steps)
-        np.testing.assert_allclose(rolling, full_rolling[index], rtol=1e-6)
+        for step, value in zip(steps, rolling, strict=True):
+            at_step = full_rolling[full_steps == step]
+            assert np.isclose(at_step, value, rtol=1e-6).any(), (step, value)
         assert np.diff(steps // compact.CURVE_BIN_STEPS).max() <= 1
         assert steps[-1] == reference.end_steps[-1]
         if reference.steps_to_criterion is not None:
-            assert reference.steps_to_criterion in steps
+            crossing = rolling[steps == reference.steps_to_criterion]
+            assert (crossing >= 0.8 - 1e-6).any()
             assert run.steps_to_criterion == reference.steps_to_criterion

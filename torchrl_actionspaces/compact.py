@@ -26,7 +26,6 @@ import numpy as np
 from torchrl_actionspaces import episodes
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.errors import MissingInputError
-from torchrl_actionspaces.measure import steps_to_criterion
 
 CURVE = "curve.csv"
 CURVE_BIN_STEPS = 10_000
@@ -45,17 +44,16 @@ def curve_rows(
     end_steps: np.ndarray, scores: np.ndarray, windows: list[int], criterion: float
 ) -> list[int]:
     """Indices of the episodes `curve.csv` keeps: the last in each `CURVE_BIN_STEPS` bin,
-    the last of those ending at the step where each window first reached the criterion,
-    and the last episode (episodes of several envs end at the same step: a row is the
-    state after that step)."""
+    the episode at which each window's rolling score first reached the criterion (the
+    measurement's own episode: others may end at the same step), and the last episode."""
     if not len(end_steps):
         return []
     bins = end_steps // CURVE_BIN_STEPS
     keep = set(np.flatnonzero(np.append(bins[1:] != bins[:-1], True)).tolist())
     for window in windows:
-        reached = steps_to_criterion(end_steps, scores, window=window, criterion=criterion)
-        if reached is not None:
-            keep.add(int(np.searchsorted(end_steps, reached, side="right")) - 1)
+        reached = np.flatnonzero(rolling_mean(scores, window) >= criterion - 1e-12)
+        if reached.size:
+            keep.add(int(reached[0]))
     return sorted(keep)
 
 
