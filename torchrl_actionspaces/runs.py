@@ -16,6 +16,7 @@ import csv
 import fcntl
 import json
 import os
+import platform
 import random
 import signal
 import socket
@@ -179,6 +180,26 @@ def code_version() -> str:
     return commit.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
 
 
+def cpu_info(cpuinfo: Path = Path("/proc/cpuinfo")) -> dict[str, Any]:
+    """The CPU a run computes on: its model name and vector extensions (the fma, avx,
+    avx2 and avx512* flags of `cpuinfo`'s first processor, in its order), on which the
+    numbers of a run that is not portable depend (docs/reproducibility.md). Outside
+    Linux, the platform's processor string and no extensions."""
+    try:
+        text = cpuinfo.read_text()
+    except OSError:
+        return {"model": platform.processor() or platform.machine(), "vector_extensions": []}
+    fields: dict[str, str] = {}
+    for line in text.split("\n\n")[0].splitlines():
+        key, _, value = line.partition(":")
+        fields.setdefault(key.strip(), value.strip())
+    flags = fields.get("flags", "").split()
+    return {
+        "model": fields.get("model name", platform.machine()),
+        "vector_extensions": [f for f in flags if f == "fma" or f.startswith("avx")],
+    }
+
+
 def seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed)
@@ -297,7 +318,8 @@ class AgentRuns:
         self._start = time.monotonic()
         self._last_checkpoint = 0
         self.stop_requested = False
-        self.code = code_version()  # the commit each summary records
+        self.code = code_version()  # the commit each summary records, and the CPU
+        self.cpu = cpu_info()
         self.regrouping = False  # exiting so that the sweep resumes the rest as fewer agents
         self._progress: tqdm | None = None
 
@@ -504,6 +526,7 @@ class AgentRuns:
                 "wall_time_s": round(self.wall_time_s, 2),
                 "agents_in_process": self.num_agents,
                 "code": self.code,
+                "cpu": self.cpu,
             }
             self.write_episodes(k)
             tmp = self.seed_dirs[k] / "summary.json.tmp"
