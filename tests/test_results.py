@@ -65,8 +65,8 @@ def test_the_results_page_shows_the_committed_table_and_its_command():
 def test_every_run_is_accounted_for():
     """Each of the 120 runs is committed and reached the criterion or used its whole
     budget (PPO 1M, SAC 500k or its first pass's 150k, profile=released), or is listed
-    as missing in the table's notes; nothing but small text files, figures and the
-    policies' short clips is committed."""
+    as missing in the table's notes; nothing but small text files (the environment lock
+    among them), figures and the policies' short clips is committed."""
     runs, unreadable = analysis.find_runs([STUDY])
     assert not unreadable
     table = analysis.make_table(
@@ -93,7 +93,7 @@ def test_every_run_is_accounted_for():
     assert len(committed) + len(missing) == 120
     assert all(note.startswith("missing: ") for note in table.notes), table.notes
     files = [path for path in STUDY.rglob("*") if path.is_file()]
-    small = {".yaml", ".json", ".gz", ".npz", ".csv", ".md", ".tex", ".png", ".pdf"}
+    small = {".yaml", ".json", ".gz", ".npz", ".csv", ".md", ".tex", ".png", ".pdf", ".lock"}
     videos = [path for path in files if path.suffix in (".gif", ".mp4")]
     assert {path.suffix for path in files} - {".gif", ".mp4"} <= small
     # the policies' pictures (docs/make_images.py --study): short clips, under 1 MB each
