@@ -30,6 +30,7 @@ from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.config import check_positive, config_seeds, load_config
 from torchrl_actionspaces.defaults import default_reward_scale
 from torchrl_actionspaces.make import make_collector, make_training_env
+from torchrl_actionspaces.portable import enter_portable
 from torchrl_actionspaces.runs import AgentRuns, EnvState, seed_everything, stable_mask
 from torchrl_actionspaces.video import TrainingVideo
 
@@ -40,6 +41,7 @@ def main(argv: list[str]) -> list[dict]:
     """Train one agent per seed; return each seed's summary."""
     # --- settings ---------------------------------------------------------------------
     cfg = load_config(Path(__file__).with_suffix(".yaml"), argv, algorithm="sac")
+    enter_portable(cfg["portable"], argv)  # may re-execute this script: before anything else
     check_positive(cfg, "frames_per_batch", "num_envs", "batch_size", "buffer_size")
     reward_scale = cfg["reward_scale"] or default_reward_scale(cfg["task"], "sac")
     seeds = config_seeds(cfg)

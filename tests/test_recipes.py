@@ -12,6 +12,7 @@ from tensordict import TensorDict
 from torchrl_actionspaces import sweep
 from torchrl_actionspaces.analysis import find_runs, make_table
 from torchrl_actionspaces.config import load_config
+from torchrl_actionspaces.portable import portable_in_force
 from torchrl_actionspaces.runs import AgentRuns, cpu_info
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
@@ -60,7 +61,7 @@ def test_recipe_writes_logs_checkpoint_and_summary(tmp_path, name, controller, f
     assert summary["stop_reason"] == "budget"
     assert summary["steps_to_criterion"] is None  # nothing learns hammering this fast
     assert summary["wall_time_s"] > 0
-    assert summary["cpu"] == cpu_info()
+    assert summary["cpu"] == cpu_info() and summary["portable"] == portable_in_force()
     episodes = read_episodes(tmp_path)
     assert len(episodes) == summary["episodes"] == frames // 30
     assert all(0.0 <= float(e["score"]) <= 1.0 for e in episodes)

@@ -1,12 +1,22 @@
-"""Reruns on another machine: the CPU record, the study's lock and the rerun's comparison."""
+"""Reruns on another machine: the CPU record, the study's lock, the rerun's comparison and
+portable mode (docs/reproducibility.md)."""
 
+import csv
+import json
+import os
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from packaging.requirements import Requirement
 
+from torchrl_actionspaces import portable
+from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.portable import PORTABLE_ENV, enter_portable
 from torchrl_actionspaces.rerun import (
     cell_record,
     compare_episodes,
@@ -18,6 +28,21 @@ from torchrl_actionspaces.runs import cpu_info
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = ROOT / "docs" / "results" / "study"
+# each library's dispatch as on a CPU whose best vector extension is AVX2 (where this one
+# has AVX-512; on an AVX2 CPU it is its own)
+AVX2_HOST = {
+    "ATEN_CPU_CAPABILITY": "avx2",
+    "MKL_ENABLE_INSTRUCTIONS": "AVX2",
+    "ONEDNN_MAX_CPU_ISA": "AVX2",
+    "OPENBLAS_CORETYPE": "Haswell",
+    "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR",
+    "NUMBA_CPU_NAME": "haswell",
+    "NUMBA_CPU_FEATURES": "",
+}
+SHORT = {
+    "ppo": ["num_envs=2", "frames_per_batch=512", "total_frames=1024"],
+    "sac": ["learning_starts=100", "total_frames=300"],
+}
 
 
 def test_cpu_info_reads_the_model_and_its_vector_extensions(tmp_path):
@@ -81,3 +106,57 @@ def test_compare_episodes_counts_the_identical_leading_episodes():
         "rerun": [60, 0.35],
     }
     assert differs["max_score_difference"] == pytest.approx(0.05)
+
+
+def test_portable_mode_needs_its_settings_when_python_starts(monkeypatch):
+    """In-process (a recipe's main called by a test) portable=true cannot re-execute:
+    an InputError, unless the process started with the settings; setting them after the
+    start does not count."""
+    monkeypatch.setenv("TORCHRL_ACTIONSPACES_LATE", "1")
+    start = portable.initial_environment()
+    assert start["PATH"] == os.environ["PATH"] and "TORCHRL_ACTIONSPACES_LATE" not in start
+    for key, value in PORTABLE_ENV.items():
+        monkeypatch.setenv(key, value)
+    monkeypatch.setattr(portable, "initial_environment", lambda: {})
+    assert not portable.portable_in_force()
+    with pytest.raises(InputError, match="when Python starts"):
+        enter_portable(True, ["task=hammer"])
+    enter_portable(False, ["task=hammer"])
+    monkeypatch.setattr(portable, "initial_environment", lambda: dict(PORTABLE_ENV))
+    assert portable.portable_in_force()
+
+
+def portable_run(name: str, out: Path, extra_env: dict[str, str]) -> dict[str, np.ndarray]:
+    """A short portable run of peg insertion with impedance as a script, started with
+    `extra_env` (without the portable settings it re-executes itself); its episodes and
+    its checkpoint's tensors."""
+    env = {k: v for k, v in os.environ.items() if k not in PORTABLE_ENV and k not in AVX2_HOST}
+    cmd = [sys.executable, str(ROOT / "recipes" / f"{name}.py"), *SHORT[name], "portable=true"]
+    cmd += ["task=peg_insertion", "controller=impedance", "logger.backend=none"]
+    cmd += ["progress=false", f"output_dir={out}"]
+    subprocess.run(cmd, env={**env, **extra_env}, check=True, capture_output=True)
+    seed_dir = out / "seed0"
+    assert json.loads((seed_dir / "summary.json").read_text())["portable"] is True
+    with open(seed_dir / "episodes.csv") as f:
+        arrays = {"episodes": np.array(list(csv.reader(f))[1:], dtype=np.float64)}
+    (checkpoint,) = (seed_dir / "checkpoints").glob("ckpt_*.pt")
+    payload = torch.load(checkpoint, weights_only=False)
+    for key, value in payload["agents"].items():
+        arrays[key] = value.numpy()
+    for index, state in payload["optim"]["state"].items():
+        arrays |= {f"optim/{index}/{k}": v.numpy() for k, v in state.items()}
+    return arrays
+
+
+@pytest.mark.parametrize("name", ["ppo", "sac"])
+def test_portable_run_is_the_same_with_every_library_on_its_avx2_path(tmp_path, name):
+    """In portable mode a run gives the same episodes and parameters, bit for bit, with
+    each CPU-dependent library forced to the path it takes on an AVX2 CPU (torch's
+    kernels, MKL, oneDNN, OpenBLAS, numpy's loops, numba's code) as left to this CPU;
+    the first run starts with the portable settings, the second re-executes itself."""
+    native = portable_run(name, tmp_path / "native", PORTABLE_ENV)
+    avx2 = portable_run(name, tmp_path / "avx2", AVX2_HOST)
+    assert len(native["episodes"]) > 0
+    assert native.keys() == avx2.keys()
+    differ = [key for key in native if native[key].tobytes() != avx2[key].tobytes()]
+    assert not differ

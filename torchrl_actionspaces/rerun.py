@@ -44,8 +44,9 @@ from torchrl_actionspaces.errors import InputError, MissingInputError
 
 LOCK = "requirements.lock"
 REPO = Path(__file__).resolve().parents[1]
-# the settings a sweep gives a study's cells, read back from a seed's config.yaml
-CELL_KEYS = ("profile", "released", "paper", "stop_at_criterion", "exit_on_agent_stop")
+# the settings a sweep gives a study's cells, read back from a seed's config.yaml (those a
+# commit's recipes have: `portable` is newer than the first study)
+CELL_KEYS = ("profile", "released", "paper", "stop_at_criterion", "exit_on_agent_stop", "portable")
 
 
 def read_lock(path: Path) -> tuple[str, dict[str, str]]:

@@ -38,6 +38,7 @@ from torchrl_actionspaces.algorithms.ensemble import PerAgent, agent_slice, stac
 from torchrl_actionspaces.config import check_positive
 from torchrl_actionspaces.errors import InputError, MissingInputError
 from torchrl_actionspaces.measure import EpisodeTracker
+from torchrl_actionspaces.portable import portable_in_force
 
 LOGGER_BACKENDS = ("csv", "wandb", "none")
 KEEP_CHECKPOINTS = 2
@@ -320,6 +321,7 @@ class AgentRuns:
         self.stop_requested = False
         self.code = code_version()  # the commit each summary records, and the CPU
         self.cpu = cpu_info()
+        self.portable = portable_in_force()  # started with every portable setting
         self.regrouping = False  # exiting so that the sweep resumes the rest as fewer agents
         self._progress: tqdm | None = None
 
@@ -527,6 +529,7 @@ class AgentRuns:
                 "agents_in_process": self.num_agents,
                 "code": self.code,
                 "cpu": self.cpu,
+                "portable": self.portable,
             }
             self.write_episodes(k)
             tmp = self.seed_dirs[k] / "summary.json.tmp"
