@@ -143,10 +143,10 @@ def build_venv(lock: Path, root: Path, python: str) -> Path:
         text=True,
         check=True,
     ).stdout
-    installed = dict(
-        (normalise(name), version)
-        for name, _, version in (line.partition("==") for line in frozen.split())
-    )
+    installed = {
+        normalise(name): pinned
+        for name, _, pinned in (line.partition("==") for line in frozen.split())
+    }
     if installed != pins:
         extra = sorted(set(installed.items()) ^ set(pins.items()))
         raise InputError(f"{venv} does not hold exactly the lock: {extra}")
