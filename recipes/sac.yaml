@@ -39,7 +39,7 @@ exit_on_agent_stop: false  # with stop_at_criterion: then checkpoint the others 
 checkpoint_interval: 25000 # environment steps between checkpoints (replay buffer included)
 num_collectors: 0          # 0: collect in this process; k: k worker processes
 torch_threads: 1           # intra-op threads; small networks run fastest on one
-portable: false            # the same numbers on any x86-64 CPU with AVX2, at some speed
+portable: false            # the same numbers on any x86-64 CPU with AVX2 (x1.17 CPU here)
                            # (torchrl_actionspaces/portable.py, docs/reproducibility.md)
 log_interval: 1000          # environment steps between loss logs
 video_interval: 0          # environment steps between videos in videos/step<N>.mp4 (0: off)
