@@ -33,6 +33,7 @@ from torchrl_actionspaces.config import (
 )
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.make import make_collector, make_training_env
+from torchrl_actionspaces.portable import enter_portable
 from torchrl_actionspaces.runs import AgentRuns, EnvState, seed_everything, stable_mask
 from torchrl_actionspaces.video import TrainingVideo
 
@@ -46,6 +47,7 @@ def main(argv: list[str]) -> list[dict] | int:
         print(recipe_help(__file__, __doc__))
         return 0
     cfg = recipe_config(Path(__file__).with_suffix(".yaml"), argv, algorithm="ppo")
+    enter_portable(cfg["portable"], argv)  # may re-execute this script: before anything else
     check_positive(cfg, "frames_per_batch", "num_envs", "epochs", "num_minibatches", "lr")
     check_positive(cfg, "hidden", "clip_epsilon", "max_grad_norm")
     if cfg["frames_per_batch"] % cfg["num_envs"]:
