@@ -227,10 +227,11 @@ def test_bad_profile_or_row_names_raise():
 
 
 def test_readme_table_names_every_row():
-    """The README's paper-vs-released table has one row per difference, by name."""
-    readme = (ROOT / "README.md").read_text()
+    """The paper-vs-released table (docs/reproduction.md) has one row per difference,
+    by name."""
+    page = (ROOT / "docs" / "reproduction.md").read_text()
     for name in DIFFERENCES:
-        assert f"`{name}`" in readme, name
+        assert f"| `{name}` |" in page, name
 
 
 def test_run_config_records_the_resolved_values(tmp_path):
