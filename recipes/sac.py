@@ -14,6 +14,7 @@ output_dir/seed<k>.
 from __future__ import annotations
 
 import time
+from functools import partial
 from pathlib import Path
 
 import torch
@@ -21,10 +22,11 @@ import torch
 from torchrl_actionspaces.algorithms.ensemble import AgentGenerators
 from torchrl_actionspaces.algorithms.sac import (
     AgentReplayBuffer,
+    CompiledSACUpdate,
     SACAgents,
     SACAgentsPolicy,
     make_sac_networks,
-    sac_agents_loss,
+    sac_update,
 )
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.config import check_positive, config_seeds, load_config
@@ -32,8 +34,6 @@ from torchrl_actionspaces.defaults import default_reward_scale
 from torchrl_actionspaces.make import make_collector, make_training_env
 from torchrl_actionspaces.runs import AgentRuns, EnvState, seed_everything, stable_mask
 from torchrl_actionspaces.video import TrainingVideo
-
-LOSS_TERMS = ("loss_actor", "loss_qvalue", "loss_value", "loss_alpha")
 
 
 def main(argv: list[str]) -> list[dict]:
@@ -83,6 +83,12 @@ def main(argv: list[str]) -> list[dict]:
     }
     if cfg["resume"]:
         run.resume(components)
+    # one gradient step of every agent; compiled: one graph over views of the state above
+    settings = {"gamma": cfg["gamma"], "tau": cfg["tau"]}
+    if cfg["compile"]:
+        update = CompiledSACUpdate(agents, optim, **settings)
+    else:
+        update = partial(sac_update, agents, optim, **settings)
 
     # --- training loop: one step of every agent's world, then one update of each -------
     video = TrainingVideo(cfg, "sac", run, agents, env)  # every video_interval steps
@@ -114,11 +120,7 @@ def main(argv: list[str]) -> list[dict]:
             for _ in range(cfg["frames_per_batch"] * cfg["utd_ratio"]):
                 sample = buffer.sample(cfg["batch_size"], generators)
                 noise = generators.normal((cfg["batch_size"], action_dim))
-                losses = sac_agents_loss(agents, sample, noise, gamma=cfg["gamma"])
-                optim.zero_grad()
-                sum(losses[term] for term in LOSS_TERMS).sum().backward()
-                optim.step()
-                agents.update_target(cfg["tau"])
+                losses = update(sample, noise)
         last = run.stop_requested or run.done or bool(reached)
         if losses is not None and (
             run.frames % cfg["log_interval"] < cfg["frames_per_batch"] or last

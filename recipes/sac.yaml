@@ -37,6 +37,8 @@ exit_on_agent_stop: false  # with stop_at_criterion: then checkpoint the others 
 checkpoint_interval: 25000 # environment steps between checkpoints (replay buffer included)
 num_collectors: 0          # 0: collect in this process; k: k worker processes
 torch_threads: 1           # intra-op threads; small networks run fastest on one
+compile: true              # the gradient step as one torch.compile'd graph (its first
+                           # call compiles: minutes cold, ~20 s cached); false: eager
 log_interval: 1000          # environment steps between loss logs
 video_interval: 0          # environment steps between videos in videos/step<N>.mp4 (0: off)
 progress: true

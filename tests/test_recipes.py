@@ -17,7 +17,7 @@ from torchrl_actionspaces.runs import AgentRuns
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 SMALL = {
     "ppo": ["num_envs=4", "frames_per_batch=1024", "progress=false"],
-    "sac": ["learning_starts=100", "progress=false", "window=10"],
+    "sac": ["learning_starts=100", "progress=false", "window=10", "compile=false"],
 }
 
 

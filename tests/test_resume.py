@@ -58,20 +58,21 @@ def assert_identical(a, b, where: str = "") -> None:
 
 
 @pytest.mark.parametrize(
-    ("name", "seeds", "task"),
+    ("name", "seeds", "task", "extra"),
     [  # two agents each (one agent is the same code, a stack of one)
-        ("sac", "0,1", "hammer"),
-        ("ppo", "0,1", "peg_insertion"),  # random hole poses: the generators and records
+        ("sac", "0,1", "hammer", ["compile=false"]),
+        ("sac", "0,1", "hammer", ["compile=true"]),  # compiles once: about 20 s cached
+        ("ppo", "0,1", "peg_insertion", []),  # random hole poses: the generators and records
     ],
 )
-def test_resumed_run_is_bit_identical_to_one_run(tmp_path, name, seeds, task):
+def test_resumed_run_is_bit_identical_to_one_run(tmp_path, name, seeds, task, extra):
     """Stopped at N and resumed to 2N, a run has the same episodes and the same
     parameters, optimiser, generators, replay buffer and env state at 2N, bit for bit,
-    as one run to 2N, for each of its seeds."""
+    as one run to 2N, for each of its seeds (SAC with the eager and the compiled update)."""
     n = CHECKPOINT[name]
-    train(name, tmp_path / "whole", seeds, 2 * n, f"task={task}")
-    train(name, tmp_path / "split", seeds, n, f"task={task}")
-    train(name, tmp_path / "split", seeds, 2 * n, f"task={task}", "resume=true")
+    train(name, tmp_path / "whole", seeds, 2 * n, f"task={task}", *extra)
+    train(name, tmp_path / "split", seeds, n, f"task={task}", *extra)
+    train(name, tmp_path / "split", seeds, 2 * n, f"task={task}", *extra, "resume=true")
     for seed in map(int, seeds.split(",")):
         whole = read_episodes(tmp_path / "whole" / f"seed{seed}")
         split = read_episodes(tmp_path / "split" / f"seed{seed}")

@@ -23,6 +23,7 @@ seed) are one `SACAgents` module of stacked parameters; every term is per agent.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
 import torch
 from tensordict import TensorDictBase
@@ -41,6 +42,7 @@ from torchrl_actionspaces.algorithms.ensemble import (
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # stable-baselines' clip of the policy's log-std
 SQUASH_EPS = 1e-6  # stable-baselines' log(1 - tanh(u)^2 + eps)
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
+LOSS_TERMS = ("loss_actor", "loss_qvalue", "loss_value", "loss_alpha")  # summed for backward
 
 
 def make_sac_networks(
@@ -102,6 +104,10 @@ class SACAgents(nn.Module):
                 list(self.target_value.parameters()), list(self.value.parameters()), tau
             )
 
+    def forward(self, batch: dict[str, Tensor], noise: Tensor, gamma: float) -> dict[str, Tensor]:
+        """`sac_agents_loss` of these agents (the call `torch.func.functional_call` makes)."""
+        return sac_agents_loss(self, batch, noise, gamma=gamma)
+
 
 def _q(net: StackedMLP, obs: Tensor, action: Tensor, detach: bool = False) -> Tensor:
     x = torch.cat([obs, action], -1)
@@ -147,6 +153,138 @@ def sac_agents_loss(
         "alpha": alpha.squeeze(-1),
         "entropy": -log_prob.detach().mean(1),
     }
+
+
+def sac_update(
+    agents: SACAgents,
+    optim: torch.optim.Optimizer,
+    batch: dict[str, Tensor],
+    noise: Tensor,
+    *,
+    gamma: float,
+    tau: float,
+) -> dict[str, Tensor]:
+    """One gradient step of every agent, eagerly: backward of the LOSS_TERMS summed over
+    terms and agents, `optim.step()`, then V' <- (1 - tau) V' + tau V. Returns the losses."""
+    losses = sac_agents_loss(agents, batch, noise, gamma=gamma)
+    optim.zero_grad()
+    sum(losses[term] for term in LOSS_TERMS).sum().backward()
+    optim.step()
+    agents.update_target(tau)
+    return losses
+
+
+class CompiledSACUpdate:
+    """`sac_update` with Adam as one `torch.compile`d graph (inductor's C++ kernels on the
+    CPU): the losses, their gradient (`torch.func.grad`), Adam and the Polyak update, with
+    no per-op Python, autograd or optimiser overhead. Called as `update(batch, noise)`.
+
+    The trainable parameters, V', Adam's two moments and its step counts each live in one
+    flat buffer, and every parameter and every entry of `optim.state` is a view into them,
+    so that the module, the optimiser's state_dict (checkpoints) and an eager `sac_update`
+    see the compiled steps. Adam at step t with gradient g: m <- b1 m + (1 - b1) g,
+    v <- b2 v + (1 - b2) g^2, p <- p - lr / (1 - b1^t) m / (sqrt(v) / sqrt(1 - b2^t) + eps),
+    torch.optim.Adam's up to float rounding. Build it after any `load_state_dict` (resume):
+    loading gives the optimiser state tensors outside the buffers.
+    """
+
+    def __init__(
+        self, agents: SACAgents, optim: torch.optim.Adam, *, gamma: float, tau: float
+    ) -> None:
+        (group,) = optim.param_groups
+        if group["amsgrad"] or group["maximize"] or group["weight_decay"]:
+            raise ValueError("CompiledSACUpdate implements Adam without amsgrad, maximize, decay")
+        self.agents, self.gamma, self.tau = agents, gamma, tau
+        self.lr, (self.beta1, self.beta2), self.eps = group["lr"], group["betas"], group["eps"]
+        trained = {n: p for n, p in agents.named_parameters() if p.requires_grad}
+        target = {f"target_value.{n}": p for n, p in agents.target_value.named_parameters()}
+        self.names, self.target_names = list(trained), list(target)
+        self.shapes = {n: p.shape for n, p in (trained | target).items()}
+        states = [optim.state.get(p, {}) for p in trained.values()]
+        if any(states) and not all(states):
+            raise ValueError("Adam has state for some of the parameters only")
+        self.steps = torch.tensor([float(s["step"]) if s else 0.0 for s in states])
+        if self.steps.unique().numel() > 1:
+            raise ValueError("Adam's parameters are at different steps")
+        self.params, self.target = _flat(trained.values()), _flat(target.values())
+        self.exp_avg, self.exp_avg_sq = (
+            _flat(
+                s[key] if s else torch.zeros_like(p)
+                for s, p in zip(states, trained.values(), strict=True)
+            )
+            for key in ("exp_avg", "exp_avg_sq")
+        )
+        views = zip(
+            trained.values(),
+            self._views(self.params, self.names).values(),
+            self._views(self.exp_avg, self.names).values(),
+            self._views(self.exp_avg_sq, self.names).values(),
+            strict=True,
+        )
+        for i, (p, param, exp_avg, exp_avg_sq) in enumerate(views):
+            p.data = param
+            optim.state[p] = {"step": self.steps[i], "exp_avg": exp_avg, "exp_avg_sq": exp_avg_sq}
+        for name, view in self._views(self.target, self.target_names).items():
+            target[name].data = view
+        first = self.names.index(self.target_names[0].removeprefix("target_"))
+        start = sum(self.shapes[n].numel() for n in self.names[:first])
+        self.value = slice(start, start + self.target.numel())  # V's piece of self.params
+        self._compiled = torch.compile(self._update, fullgraph=True, dynamic=False)
+        self._shapes: dict[str, torch.Size] | None = None  # of the batch it compiled for
+
+    def _views(self, flat: Tensor, names: list[str]) -> dict[str, Tensor]:
+        """`flat`'s consecutive pieces shaped as the parameters `names`, by name."""
+        pieces = flat.split([self.shapes[n].numel() for n in names])
+        return {n: piece.view(self.shapes[n]) for piece, n in zip(pieces, names, strict=True)}
+
+    def _update(
+        self,
+        params: Tensor,
+        exp_avg: Tensor,
+        exp_avg_sq: Tensor,
+        steps: Tensor,
+        target: Tensor,
+        batch: dict[str, Tensor],
+        noise: Tensor,
+    ) -> dict[str, Tensor]:
+        """The step on the flat buffers, in place; returns the losses."""
+        fixed = self._views(target, self.target_names)
+
+        def total(flat: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
+            weights = self._views(flat, self.names) | fixed
+            losses = torch.func.functional_call(self.agents, weights, (batch, noise, self.gamma))
+            return sum(losses[term] for term in LOSS_TERMS).sum(), losses
+
+        grad, losses = torch.func.grad(total, has_aux=True)(params)
+        steps += 1
+        t = steps[0].double()
+        exp_avg.lerp_(grad, 1 - self.beta1)
+        exp_avg_sq.mul_(self.beta2).addcmul_(grad, grad, value=1 - self.beta2)
+        denom = exp_avg_sq.sqrt() / (1 - self.beta2**t).sqrt() + self.eps
+        params.sub_(self.lr / (1 - self.beta1**t) * exp_avg / denom)
+        target.lerp_(params[self.value], self.tau)
+        return losses
+
+    def __call__(self, batch: dict[str, Tensor], noise: Tensor) -> dict[str, Tensor]:
+        """One gradient step of every agent on `batch` with `noise` (as `sac_update`).
+
+        The first call compiles. Later calls skip dynamo's guards (about 1,500 checks of
+        the module tree and constants, a quarter of the step at K = 1): what they check
+        cannot change between steps but the inputs' shapes, which are checked here."""
+        buffers = (self.params, self.exp_avg, self.exp_avg_sq, self.steps, self.target)
+        shapes = {key: value.shape for key, value in batch.items()} | {"noise": noise.shape}
+        if self._shapes is None:
+            self._shapes = shapes
+            return self._compiled(*buffers, batch, noise)
+        if shapes != self._shapes:
+            raise ValueError(f"compiled for batch shapes {self._shapes}, got {shapes}")
+        with torch.compiler.set_stance(skip_guard_eval_unsafe=True):
+            return self._compiled(*buffers, batch, noise)
+
+
+def _flat(tensors: Iterable[Tensor]) -> Tensor:
+    """The tensors' values, concatenated into one new 1-d tensor."""
+    return torch.cat([t.detach().reshape(-1) for t in tensors])
 
 
 class SACAgentsPolicy(TensorDictModuleBase):
