@@ -3,7 +3,7 @@ one single-seed process and stable-baselines3, on one core; and the whole machin
 
     pip install -e ".[bench]"
     python benchmarks/train_throughput.py [--task hammer] [--controller impedance] \
-        [--agents 1,2,5,10] [--machine]
+        [--agents 1,2,5,10] [--sac-updates eager,compiled] [--machine]
 
 Every side trains on the same task and controller (stable-baselines3 through the
 gymnasium interface, which runs the same env and controller code), with the paper's
@@ -11,8 +11,11 @@ hyperparameters, one torch thread, in this process, alternating; prints the medi
 repeats of the environment steps per second summed over agents, and its ratio to our
 single-seed recipe and to stable-baselines3. stable-baselines3's SAC is the second
 version (twin target Q networks, no V network): the closest it has to the paper's
-first version. `--machine` runs 10 seeds on all cores as two 5-agent processes and as
-10 single-seed processes, and compares their total steps per second.
+first version. SAC runs with each of `--sac-updates` (`compile=false` / `compile=true`
+in sac.yaml) and prints compiled / eager at each K; the compiled update's first call,
+which compiles, is timed on its own and left out of the rate. `--machine` runs 10 seeds
+on all cores as two 5-agent processes and as 10 single-seed processes (with sac.yaml's
+default update, compilation included), and compares their total steps per second.
 """
 
 from __future__ import annotations
@@ -33,19 +36,41 @@ from stable_baselines3.common.env_util import make_vec_env
 from torch import nn
 
 import torchrl_actionspaces.gymnasium_envs as gym_envs
+from torchrl_actionspaces.algorithms.sac import CompiledSACUpdate
+from torchrl_actionspaces.runs import code_version
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 
 
-def ours(algorithm: str, task: str, controller: str, frames: int, agents: int = 1) -> float:
+class TimedCompiledUpdate(CompiledSACUpdate):
+    """CompiledSACUpdate that adds its first call's seconds (the compilation) to `spent`."""
+
+    spent: list[float] = []
+
+    def __call__(self, batch: dict[str, torch.Tensor], noise: torch.Tensor) -> dict:
+        if self._shapes is not None:
+            return super().__call__(batch, noise)
+        start = time.perf_counter()
+        out = super().__call__(batch, noise)
+        self.spent.append(time.perf_counter() - start)
+        return out
+
+
+def ours(
+    algorithm: str, task: str, controller: str, frames: int, agents: int = 1, *extra: str
+) -> tuple[float, float]:
     """Environment steps/s summed over `agents` agents of recipes/<algorithm>.py over
     `frames` steps per agent (setup excluded by timing a run of half the frames and
-    subtracting)."""
+    subtracting; so is a compiled SAC update's compilation, timed in each run), and the
+    seconds the compilation took in the longer run (0 when eager)."""
     spec = importlib.util.spec_from_file_location(algorithm, RECIPES / f"{algorithm}.py")
     recipe = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(recipe)
+    if algorithm == "sac":
+        recipe.CompiledSACUpdate = TimedCompiledUpdate
 
-    def wall(n: int) -> float:
+    def wall(n: int) -> tuple[float, float]:
+        TimedCompiledUpdate.spent = []
         with tempfile.TemporaryDirectory() as out:
             start = time.perf_counter()
             recipe.main(
@@ -57,11 +82,14 @@ def ours(algorithm: str, task: str, controller: str, frames: int, agents: int = 
                     f"output_dir={out}",
                     "logger.backend=none",
                     "progress=false",
+                    *extra,
                 ]
             )
-            return time.perf_counter() - start
+            compiling = sum(TimedCompiledUpdate.spent)
+            return time.perf_counter() - start - compiling, compiling
 
-    return agents * (frames - frames // 2) / (wall(frames) - wall(frames // 2))
+    (long, compiling), (short, _) = wall(frames), wall(frames // 2)
+    return agents * (frames - frames // 2) / (long - short), compiling
 
 
 def machine(algorithm: str, task: str, controller: str, frames: int) -> tuple[float, float]:
@@ -154,31 +182,47 @@ def main() -> None:
     parser.add_argument("--agents", default="1,2,5,10", help="agents per process to time")
     parser.add_argument("--ppo-frames", type=int, default=16384)
     parser.add_argument("--sac-frames", type=int, default=3000)
+    parser.add_argument(
+        "--sac-updates", default="eager,compiled", help="comma-separated: eager, compiled"
+    )
     parser.add_argument("--machine", action="store_true", help="also time 10 seeds on all cores")
     args = parser.parse_args()
     torch.set_num_threads(1)
     counts = [int(k) for k in args.agents.split(",")]
-    print(f"{args.task} x {args.controller}; medians of {args.repeats}; env steps/s summed")
-    print("| algorithm | agents | ours | ours / single-seed | stable-baselines3 | ours / sb3 |")
-    print("|---|---|---|---|---|---|")
+    print(f"{args.task} x {args.controller}; commit {code_version()}")
+    print(f"medians of {args.repeats}; env steps/s summed; compile: s of its first call")
+    print(
+        "| algorithm | update | agents | ours | ours / single-seed | compiled / eager "
+        "| compile (s) | stable-baselines3 | ours / sb3 |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
     budgets = {"ppo": args.ppo_frames, "sac": args.sac_frames}
     for algorithm in args.algorithms.split(","):
         frames = budgets[algorithm]
-        timed: dict[int, list[float]] = {k: [] for k in {1, *counts}}
+        updates = args.sac_updates.split(",") if algorithm == "sac" else ["eager"]
+        timed = {(u, k): [] for u in updates for k in {1, *counts}}
         baseline = []
-        for _ in range(args.repeats):
-            for k in timed:
-                timed[k].append(ours(algorithm, args.task, args.controller, frames, k))
+        for _ in range(args.repeats):  # interleaved, so that load drifts evenly
+            for update, k in timed:
+                extra = [f"compile={update == 'compiled'}"] if algorithm == "sac" else []
+                timed[update, k].append(
+                    ours(algorithm, args.task, args.controller, frames, k, *extra)
+                )
             baseline.append(sb3(algorithm, args.task, args.controller, frames))
             torch.set_num_threads(1)
-        single, theirs = statistics.median(timed[1]), statistics.median(baseline)
-        for k in counts:
-            mine = statistics.median(timed[k])
-            print(
-                f"| {algorithm} | {k} | {mine:,.0f} | {mine / single:.2f} | {theirs:,.0f} | "
-                f"{mine / theirs:.2f} |",
-                flush=True,
-            )
+        theirs = statistics.median(baseline)
+        for update in updates:
+            single = statistics.median(rate for rate, _ in timed[update, 1])
+            for k in counts:
+                mine = statistics.median(rate for rate, _ in timed[update, k])
+                compiling = statistics.median(s for _, s in timed[update, k])
+                eager = [rate for rate, _ in timed.get(("eager", k), [])]
+                versus = f"{mine / statistics.median(eager):.2f}" if eager else "-"
+                print(
+                    f"| {algorithm} | {update} | {k} | {mine:,.0f} | {mine / single:.2f} | "
+                    f"{versus} | {compiling:.0f} | {theirs:,.0f} | {mine / theirs:.2f} |",
+                    flush=True,
+                )
     if args.machine:
         print("\n| algorithm | 2 processes x 5 agents | 10 single-seed processes | ratio |")
         print("|---|---|---|---|")
