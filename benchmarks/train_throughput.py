@@ -43,9 +43,15 @@ RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 
 
 class TimedCompiledUpdate(CompiledSACUpdate):
-    """CompiledSACUpdate that adds its first call's seconds (the compilation) to `spent`."""
+    """CompiledSACUpdate that adds the seconds of its construction (the first one imports
+    dynamo) and of its first call (the compilation) to `spent`."""
 
     spent: list[float] = []
+
+    def __init__(self, *args, **kwargs) -> None:
+        start = time.perf_counter()
+        super().__init__(*args, **kwargs)
+        self.spent.append(time.perf_counter() - start)
 
     def __call__(self, batch: dict[str, torch.Tensor], noise: torch.Tensor) -> dict:
         if self._shapes is not None:
@@ -190,7 +196,10 @@ def main() -> None:
     torch.set_num_threads(1)
     counts = [int(k) for k in args.agents.split(",")]
     print(f"{args.task} x {args.controller}; commit {code_version()}")
-    print(f"medians of {args.repeats}; env steps/s summed; compile: s of its first call")
+    print(
+        f"medians of {args.repeats}; env steps/s summed; compile: s of the update's first call, "
+        "the longest (the first, later ones hit this process's cache)"
+    )
     print(
         "| algorithm | update | agents | ours | ours / single-seed | compiled / eager "
         "| compile (s) | stable-baselines3 | ours / sb3 |"
@@ -215,7 +224,7 @@ def main() -> None:
             single = statistics.median(rate for rate, _ in timed[update, 1])
             for k in counts:
                 mine = statistics.median(rate for rate, _ in timed[update, k])
-                compiling = statistics.median(s for _, s in timed[update, k])
+                compiling = max(s for _, s in timed[update, k])  # later ones: cached
                 eager = [rate for rate, _ in timed.get(("eager", k), [])]
                 versus = f"{mine / statistics.median(eager):.2f}" if eager else "-"
                 print(
