@@ -244,10 +244,13 @@ class CompiledSACUpdate:
         exp_avg_sq: Tensor,
         steps: Tensor,
         target: Tensor,
+        bias: Tensor,
         batch: dict[str, Tensor],
         noise: Tensor,
     ) -> dict[str, Tensor]:
-        """The step on the flat buffers, in place; returns the losses."""
+        """The step on the flat buffers, in place; returns the losses. `bias`: Adam's
+        lr / (1 - b1^t) and sqrt(1 - b2^t), computed outside (inside, inductor would
+        evaluate the powers once per vector of every parameter)."""
         fixed = self._views(target, self.target_names)
 
         def total(flat: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
@@ -257,11 +260,9 @@ class CompiledSACUpdate:
 
         grad, losses = torch.func.grad(total, has_aux=True)(params)
         steps += 1
-        t = steps[0].double()
         exp_avg.lerp_(grad, 1 - self.beta1)
         exp_avg_sq.mul_(self.beta2).addcmul_(grad, grad, value=1 - self.beta2)
-        denom = exp_avg_sq.sqrt() / (1 - self.beta2**t).sqrt() + self.eps
-        params.sub_(self.lr / (1 - self.beta1**t) * exp_avg / denom)
+        params.sub_(bias[0] * exp_avg / (exp_avg_sq.sqrt() / bias[1] + self.eps))
         target.lerp_(params[self.value], self.tau)
         return losses
 
@@ -271,7 +272,9 @@ class CompiledSACUpdate:
         The first call compiles. Later calls skip dynamo's guards (about 1,500 checks of
         the module tree and constants, a quarter of the step at K = 1): what they check
         cannot change between steps but the inputs' shapes, which are checked here."""
-        buffers = (self.params, self.exp_avg, self.exp_avg_sq, self.steps, self.target)
+        t = self.steps[0].item() + 1  # this step's t
+        bias = torch.tensor([self.lr / (1 - self.beta1**t), math.sqrt(1 - self.beta2**t)])
+        buffers = (self.params, self.exp_avg, self.exp_avg_sq, self.steps, self.target, bias)
         shapes = {key: value.shape for key, value in batch.items()} | {"noise": noise.shape}
         if self._shapes is None:
             self._shapes = shapes
