@@ -28,6 +28,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from unittest import mock
 
 import gymnasium
 import torch
@@ -65,37 +66,41 @@ class TimedCompiledUpdate(CompiledSACUpdate):
 def ours(
     algorithm: str, task: str, controller: str, frames: int, agents: int = 1, *extra: str
 ) -> tuple[float, float]:
-    """Environment steps/s summed over `agents` agents of recipes/<algorithm>.py over
-    `frames` steps per agent (setup excluded by timing a run of half the frames and
-    subtracting; so is a compiled SAC update's compilation, timed in each run), and the
-    seconds the compilation took in the longer run (0 when eager)."""
+    """Environment steps/s summed over `agents` agents of recipes/<algorithm>.py in the
+    second half of a run of `frames` steps per agent (the clock read at each batch, so
+    that set-up, SAC's random-action warm-up and a compiled update's compilation are
+    left out), and the seconds the compilation took (0 when eager)."""
     spec = importlib.util.spec_from_file_location(algorithm, RECIPES / f"{algorithm}.py")
     recipe = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(recipe)
-    if algorithm == "sac":
-        recipe.CompiledSACUpdate = TimedCompiledUpdate
+    recipe.CompiledSACUpdate = TimedCompiledUpdate
+    TimedCompiledUpdate.spent = []
+    marks: list[tuple[float, int]] = []  # (clock, frames per agent) after each batch
+    record_batch = recipe.AgentRuns.record_batch
 
-    def wall(n: int) -> tuple[float, float]:
-        TimedCompiledUpdate.spent = []
-        with tempfile.TemporaryDirectory() as out:
-            start = time.perf_counter()
-            recipe.main(
-                [
-                    f"task={task}",
-                    f"controller={controller}",
-                    f"total_frames={n}",
-                    f"seeds=0-{agents - 1}",
-                    f"output_dir={out}",
-                    "logger.backend=none",
-                    "progress=false",
-                    *extra,
-                ]
-            )
-            compiling = sum(TimedCompiledUpdate.spent)
-            return time.perf_counter() - start - compiling, compiling
+    def timed(run: recipe.AgentRuns, batch, fps: float) -> list[int]:
+        reached = record_batch(run, batch, fps)
+        marks.append((time.perf_counter(), run.frames))
+        return reached
 
-    (long, compiling), (short, _) = wall(frames), wall(frames // 2)
-    return agents * (frames - frames // 2) / (long - short), compiling
+    with (
+        tempfile.TemporaryDirectory() as out,
+        mock.patch.object(recipe.AgentRuns, "record_batch", timed),
+    ):
+        recipe.main(
+            [
+                f"task={task}",
+                f"controller={controller}",
+                f"total_frames={frames}",
+                f"seeds=0-{agents - 1}",
+                f"output_dir={out}",
+                "logger.backend=none",
+                "progress=false",
+                *extra,
+            ]
+        )
+    (start, first), (end, last) = next(m for m in marks if m[1] >= frames // 2), marks[-1]
+    return agents * (last - first) / (end - start), sum(TimedCompiledUpdate.spent)
 
 
 def machine(algorithm: str, task: str, controller: str, frames: int) -> tuple[float, float]:
