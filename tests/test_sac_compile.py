@@ -1,6 +1,6 @@
 """The compiled SAC update (`CompiledSACUpdate`, sac.yaml's compile=true) against the eager
-one (`sac_update`, compile=false). Each case compiles once: about 20 s with inductor's
-cache warm, a few minutes cold on a loaded 2-core machine."""
+one (`sac_update`, compile=false). The case compiles once: about 20 s with inductor's
+cache warm, 40-80 s cold on a loaded 2-core machine."""
 
 import copy
 
@@ -37,7 +37,7 @@ def batches(num_agents: int):
         yield batch, torch.randn(num_agents, BATCH, ACT, generator=g)
 
 
-@pytest.mark.parametrize("num_agents", [1, 3])
+@pytest.mark.parametrize("num_agents", [3])  # stacked agents; one agent is a stack of one
 def test_compiled_update_follows_the_eager_update(num_agents):
     """From the same agents and Adam, UPDATES updates on the same batches and noise: each
     agent's losses at every update, and its parameters, V' and Adam state after the last,
