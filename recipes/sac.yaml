@@ -31,6 +31,8 @@ env_settings: {}           # task env settings
 
 window: 100                # episodes in the rolling score
 criterion: 0.8             # success criterion on the rolling score
+also_windows: []           # more windows whose steps to criterion summary.json records
+                           # (e.g. [500]); stop_at_criterion then waits for all of them
 stop_at_criterion: false   # an agent stops (summary written) once it reaches the criterion
 exit_on_agent_stop: false  # with stop_at_criterion: then checkpoint the others and exit (the
                            # sweep resumes them as fewer agents, which is cheaper)
@@ -39,6 +41,8 @@ num_collectors: 0          # 0: collect in this process; k: k worker processes
 torch_threads: 1           # intra-op threads; small networks run fastest on one
 compile: true              # the gradient step as one torch.compile'd graph (its first
                            # call compiles: minutes cold, ~20 s cached); false: eager
+portable: false            # the same numbers on any x86-64 CPU with AVX2 (x1.17 CPU here)
+                           # (torchrl_actionspaces/portable.py, docs/reproducibility.md)
 log_interval: 1000          # environment steps between loss logs
 video_interval: 0          # environment steps between videos in videos/step<N>.mp4 (0: off)
 progress: true

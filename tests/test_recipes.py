@@ -3,8 +3,10 @@
 import csv
 import importlib.util
 import json
+import struct
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
@@ -12,7 +14,8 @@ from tensordict import TensorDict
 from torchrl_actionspaces import sweep
 from torchrl_actionspaces.analysis import find_runs, make_table
 from torchrl_actionspaces.config import load_config
-from torchrl_actionspaces.runs import AgentRuns
+from torchrl_actionspaces.portable import portable_in_force
+from torchrl_actionspaces.runs import AgentRuns, cpu_info
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 SMALL = {
@@ -60,6 +63,7 @@ def test_recipe_writes_logs_checkpoint_and_summary(tmp_path, name, controller, f
     assert summary["stop_reason"] == "budget"
     assert summary["steps_to_criterion"] is None  # nothing learns hammering this fast
     assert summary["wall_time_s"] > 0
+    assert summary["cpu"] == cpu_info() and summary["portable"] == portable_in_force()
     episodes = read_episodes(tmp_path)
     assert len(episodes) == summary["episodes"] == frames // 30
     assert all(0.0 <= float(e["score"]) <= 1.0 for e in episodes)
@@ -76,7 +80,7 @@ def test_ppo_resume_continues_from_the_saved_frame_count(tmp_path):
     episode history and restores the policy it had learnt."""
     first = run("ppo", tmp_path, "total_frames=2048")
     seed_dir = tmp_path / "seed0"
-    saved = torch.load(seed_dir / "checkpoints" / "ckpt_000000002048.pt", weights_only=False)
+    saved = torch.load(seed_dir / "checkpoints" / "ckpt_000000002048.pt", weights_only=True)
     assert saved["frames"] == 2048
     second = run("ppo", tmp_path, "total_frames=4096", "resume=true")
     assert second["frames"] == 4096
@@ -91,7 +95,7 @@ def test_sac_checkpoint_holds_the_replay_buffer(tmp_path):
 
     def checkpoint(seed: int, frames: int) -> dict:
         path = tmp_path / f"seed{seed}" / "checkpoints" / f"ckpt_{frames:012d}.pt"
-        return torch.load(path, weights_only=False)["buffer"]
+        return torch.load(path, weights_only=True)["buffer"]
 
     common = [*SMALL["sac"], f"output_dir={tmp_path}", "seeds=0,1", "checkpoint_interval=300"]
     recipe("sac").main([*common, "total_frames=300"])
@@ -226,3 +230,54 @@ def test_exit_on_agent_stop_asks_the_loop_to_stop_and_leaves_the_others_resumabl
     assert not second["complete"] and second["stop_reason"] == "regroup"
     assert sweep.seed_state(tmp_path / "seed1", 600) == "resume"
     assert sweep.seed_state(tmp_path / "seed0", 600) == "complete"
+
+
+def wandb_records(path: Path) -> list:
+    """The records of an offline wandb run file (run-<id>.wandb: a LevelDB-style log of
+    32 KiB blocks after a 7-byte header, each record a protobuf, possibly in pieces)."""
+    from wandb.proto import wandb_internal_pb2
+
+    data, block, pos, pieces, out = path.read_bytes(), 32768, 7, b"", []
+    assert data[:4] == b":W&B"
+    while pos + 7 <= len(data):
+        if block - pos % block < 7:  # a block's tail too short for a header is padding
+            pos += block - pos % block
+            continue
+        length, kind = struct.unpack("<HB", data[pos + 4 : pos + 7])
+        chunk, pos = data[pos + 7 : pos + 7 + length], pos + 7 + length
+        if kind == 0:
+            break
+        pieces = chunk if kind in (1, 2) else pieces + chunk  # full, first | middle, last
+        if kind in (1, 4):
+            out.append(wandb_internal_pb2.Record.FromString(pieces))
+    return out
+
+
+@pytest.mark.parametrize(("name", "frames", "batch"), [("ppo", 2048, 1024), ("sac", 200, 1)])
+def test_wandb_gives_each_seed_its_own_offline_run(tmp_path, monkeypatch, name, frames, batch):
+    """With two seeds in one process, each seed directory holds one finished offline
+    wandb run named after its seed, grouped by its cell, with the resolved settings as
+    its config, and its own episodes' scores in its history (one mean per batch)."""
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    recipe(name).main(
+        [*SMALL[name], f"output_dir={tmp_path}", "seeds=0-1", f"total_frames={frames}"]
+        + ["logger.backend=wandb", "lr=1e-3"]
+    )
+    for seed in (0, 1):
+        (run_file,) = (tmp_path / f"seed{seed}" / "wandb").glob("offline-run-*/run-*.wandb")
+        records = wandb_records(run_file)
+        (run,) = [r.run for r in records if r.WhichOneof("record_type") == "run"]
+        assert run.display_name == f"seed{seed}" and run.run_group == f"{name}/hammer/impedance"
+        config = {item.key: json.loads(item.value_json) for item in run.config.update}
+        assert config["lr"] == 1e-3 and config["seed"] == seed and config["algorithm"] == name
+        assert any(r.WhichOneof("record_type") == "exit" for r in records)
+        logged = {}
+        for record in records:
+            items = {i.nested_key[0]: json.loads(i.value_json) for i in record.history.item}
+            if "episode_score" in items:
+                logged[items["step"]] = items["episode_score"]
+        by_batch: dict[int, list[float]] = {}
+        for episode in read_episodes(tmp_path / f"seed{seed}"):
+            end = -(-int(episode["end_step"]) // batch) * batch
+            by_batch.setdefault(end, []).append(float(episode["score"]))
+        assert logged and logged == pytest.approx({s: np.mean(v) for s, v in by_batch.items()})

@@ -65,8 +65,8 @@ def test_the_results_page_shows_the_committed_table_and_its_command():
 def test_every_run_is_accounted_for():
     """Each of the 120 runs is committed and reached the criterion or used its whole
     budget (PPO 1M, SAC 500k or its first pass's 150k, profile=released), or is listed
-    as missing in the table's notes; nothing but small text files, figures and the
-    policies' short clips is committed."""
+    as missing in the table's notes; nothing but small text files (the environment lock
+    among them), figures and the policies' short clips is committed."""
     runs, unreadable = analysis.find_runs([STUDY])
     assert not unreadable
     table = analysis.make_table(
@@ -93,7 +93,7 @@ def test_every_run_is_accounted_for():
     assert len(committed) + len(missing) == 120
     assert all(note.startswith("missing: ") for note in table.notes), table.notes
     files = [path for path in STUDY.rglob("*") if path.is_file()]
-    small = {".yaml", ".json", ".gz", ".npz", ".csv", ".md", ".tex", ".png", ".pdf"}
+    small = {".yaml", ".json", ".gz", ".npz", ".csv", ".md", ".tex", ".png", ".pdf", ".lock"}
     videos = [path for path in files if path.suffix in (".gif", ".mp4")]
     assert {path.suffix for path in files} - {".gif", ".mp4"} <= small
     # the policies' pictures (docs/make_images.py --study): short clips, under 1 MB each
@@ -118,8 +118,9 @@ def test_a_study_root_without_the_checkpoints_keeps_the_committed_video_rows(tmp
     assert len(rows) == committed.count("\n| ") - 1  # the table's rows, not its header
 
 
-def test_the_repository_stays_under_50_mb():
-    """Issue 14's limit on the whole history, measured as the pack a clone receives: every
+def test_the_repository_stays_under_64_mb():
+    """The limit on the whole history (64 MB: the first study's 49.6 MB plus a budget of
+    5 MB per further study), measured as the pack a clone receives: every
     object reachable from a ref, delta-compressed once. How a checkout happens to store
     them does not count: fetched objects can sit loose, each version a full copy (CI's
     checkout once counted 92 MB for a history that packed to 45.6 MB; with the study
@@ -133,4 +134,4 @@ def test_the_repository_stays_under_50_mb():
         check=True,
     ).stdout
     size_mb = len(pack) / 1e6
-    assert 0 < size_mb < 50, f"{size_mb:.1f} MB"
+    assert 0 < size_mb < 64, f"{size_mb:.1f} MB"

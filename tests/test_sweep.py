@@ -473,3 +473,48 @@ def test_a_file_system_without_flock_warns_and_trains_unlocked(tmp_path, monkeyp
         handle = lock_run_dir(tmp_path / "seed0")
     assert handle.closed is False and run_dir_holder(tmp_path / "seed0") is None
     handle.close()
+
+
+def test_study_runs_the_released_profile_and_the_dry_run_says_each_cells_profile(tmp_path, capsys):
+    """--study plans profile=released (the study's headline profile) unless a profile is
+    given; --dry-run names each cell's profile above its command."""
+    cell = ["--root", str(tmp_path), "--tasks", "hammer", "--controllers", "torque"]
+    cell += ["--seeds", "0", "--dry-run"]
+
+    def planned(*argv: str) -> list[str]:
+        assert sweep.main([*cell, *argv]) == 0
+        return [line for line in capsys.readouterr().out.splitlines() if "/hammer/" in line]
+
+    lines = planned("--study")
+    commands = [line for line in lines if "recipes/" in line]
+    assert len(commands) == 2 and all("profile=released" in line for line in commands)
+    assert "# ppo/hammer/torque/seeds 0: profile=released" in lines
+    assert "# sac/hammer/torque/seeds 0: profile=released" in lines
+    lines = planned("--study", "profile=paper", "sac:profile=released")
+    assert "# ppo/hammer/torque/seeds 0: profile=paper" in lines
+    assert "# sac/hammer/torque/seeds 0: profile=released" in lines
+    assert "# ppo/hammer/torque/seeds 0: profile=paper" in planned()
+
+
+def test_slurm_extra_parameters_reach_the_executor(tmp_path, monkeypatch, capsys):
+    """--slurm-extra account=...,qos=... (repeatable) become #SBATCH lines of the job
+    array's script, through submitit's slurm_additional_parameters; nothing is
+    submitted (a stub srun makes submitit take this machine for a Slurm host)."""
+    (tmp_path / "bin").mkdir()
+    (tmp_path / "bin" / "srun").write_text("#!/bin/sh\nexit 1\n")
+    (tmp_path / "bin" / "srun").chmod(0o755)
+    monkeypatch.setenv("PATH", f"{tmp_path / 'bin'}{os.pathsep}{os.environ['PATH']}")
+    submitted = []
+    monkeypatch.setattr(sweep, "launch_submitit", lambda specs, ex: submitted.append(ex))
+    argv = ["--launcher", "slurm", "--root", str(tmp_path / "runs"), "--tasks", "hammer"]
+    argv += ["--controllers", "torque", "--algorithms", "ppo", "--seeds", "0"]
+    extra = ["--slurm-extra", "account=proj7,qos=low", "--slurm-extra", "constraint=avx2"]
+    assert sweep.main([*argv, *extra]) == 0
+    (executor,) = submitted
+    script = executor._executor._make_submission_file_text("true", "uid")
+    for line in ("#SBATCH --account=proj7", "#SBATCH --qos=low", "#SBATCH --constraint=avx2"):
+        assert line in script.splitlines(), script
+    with pytest.raises(SystemExit) as exit_info:
+        sweep.main([*argv, "--slurm-extra", "account"])
+    assert exit_info.value.code == 2
+    assert "--slurm-extra takes key=value items" in capsys.readouterr().err

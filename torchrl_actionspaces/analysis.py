@@ -32,7 +32,7 @@ from PIL import Image
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from torchrl_actionspaces import episodes  # noqa: E402
+from torchrl_actionspaces import compact, episodes  # noqa: E402
 from torchrl_actionspaces.cli import run_cli  # noqa: E402
 from torchrl_actionspaces.config import parse_seeds  # noqa: E402
 from torchrl_actionspaces.defaults import ALGORITHMS  # noqa: E402
@@ -83,6 +83,8 @@ class RunResult:
     steps_to_criterion: int | None
     wall_time_s: float | None = None  # of the processes that trained it (from its summary)
     unstable_episodes: int | None = None  # episodes ended by a MuJoCo divergence
+    stop_reason: str | None = None  # "criterion", "budget", ... (from its summary)
+    curves: dict = field(default_factory=dict)  # compact record: {window: curve}
 
     @property
     def key(self) -> tuple[str, str, str, int]:
@@ -93,7 +95,10 @@ class RunResult:
         return f"{self.algorithm}/{self.task}/{self.controller}/seed{self.seed}"
 
     def rolling(self) -> tuple[np.ndarray, np.ndarray]:
-        """(end step, mean score of the last `window` episodes), from the first full window."""
+        """(end step, mean score of the last `window` episodes), from the first full window
+        (a compact record's thinned curve when the run has no episodes here)."""
+        if not len(self.scores) and self.window in self.curves:
+            return self.curves[self.window]
         if len(self.scores) < self.window:
             return np.empty(0), np.empty(0)
         cumulative = np.concatenate([[0.0], np.cumsum(self.scores)])
@@ -101,8 +106,11 @@ class RunResult:
         return self.end_steps[self.window - 1 :], rolling
 
 
-def load_run(run_dir: Path) -> RunResult:
-    """A run from its summary.json, or (still running or killed) config.yaml + its episodes."""
+def load_run(run_dir: Path, window: int | None = None) -> RunResult:
+    """A run from its summary.json, or (still running or killed) config.yaml + its episodes;
+    a compact record (`compact.py`) from its summary and curve. `window`: measure over that
+    many episodes instead of the run's own window (from the episodes, or the summary's
+    `steps_to_criterion_by_window`)."""
     end_steps, scores = episodes.read_episodes(run_dir)
     summary_path = run_dir / "summary.json"
     if summary_path.exists():
@@ -117,12 +125,16 @@ def load_run(run_dir: Path) -> RunResult:
             complete=False,
             steps_to_criterion=None,
         )
-    window, criterion = int(info.get("window", 100)), float(info.get("criterion", 0.8))
-    reached = (
-        steps_to_criterion(end_steps, scores, window=window, criterion=criterion)
-        if len(scores)
-        else info["steps_to_criterion"]
-    )
+    criterion = float(info.get("criterion", 0.8))
+    own = int(info.get("window", 100))
+    window = own if window is None else window
+    by_window = info.get("steps_to_criterion_by_window") or {str(own): info["steps_to_criterion"]}
+    if len(scores):
+        reached = steps_to_criterion(end_steps, scores, window=window, criterion=criterion)
+    elif str(window) in by_window:
+        reached = by_window[str(window)]
+    else:
+        raise ValueError(f"{shown(run_dir)} has no episodes and no measurement over {window}")
     return RunResult(
         path=run_dir,
         algorithm=info["algorithm"],
@@ -139,6 +151,8 @@ def load_run(run_dir: Path) -> RunResult:
         steps_to_criterion=reached,
         wall_time_s=info.get("wall_time_s"),
         unstable_episodes=info.get("unstable_episodes"),
+        stop_reason=info.get("stop_reason"),
+        curves=compact.read_curve(run_dir),
     )
 
 
@@ -151,9 +165,9 @@ def shown(path: Path) -> str:
         return str(path)
 
 
-def find_runs(paths: list[Path]) -> tuple[list[RunResult], list[str]]:
+def find_runs(paths: list[Path], window: int | None = None) -> tuple[list[RunResult], list[str]]:
     """Every run directory (one holding summary.json or episodes.csv) under `paths`, and a
-    note for each that could not be read."""
+    note for each that could not be read; `window` as for `load_run`."""
     dirs: set[Path] = set()
     for path in paths:
         if not path.exists():
@@ -163,7 +177,7 @@ def find_runs(paths: list[Path]) -> tuple[list[RunResult], list[str]]:
     runs, unreadable = [], []
     for run_dir in sorted(dirs):
         try:
-            runs.append(load_run(run_dir))
+            runs.append(load_run(run_dir, window))
         except (OSError, KeyError, ValueError, yaml.YAMLError) as error:
             unreadable.append(
                 f"unreadable, ignored: {shown(run_dir)} ({type(error).__name__}: {error})"
@@ -419,14 +433,19 @@ def curve_band(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Median, 25th and 75th percentile over `runs` of the rolling score on `grid` (NaN
     where no run has a value: before its first full window or past its last episode). A
-    complete run that reached the criterion (it may have stopped there) holds its last
-    value to the end of the grid, so that the median is not over the slower seeds only."""
+    complete run that reached the criterion holds a value to the end of the grid, so that
+    the median is not over the slower seeds only: one that stopped there holds the rolling
+    score at its crossing from then on (the rest of its last batch may have dipped below
+    the criterion again), one that went on holds its last value."""
     curves = np.full((len(runs), len(grid)), np.nan)
     for i, run in enumerate(runs):
         steps, rolling = run.rolling()
+        held = run.complete and run.steps_to_criterion is not None
+        if held and run.stop_reason == "criterion" and len(steps):
+            crossing = np.flatnonzero(rolling >= run.criterion - 1e-12)[0]  # as measure's
+            steps, rolling = steps[: crossing + 1], rolling[: crossing + 1]
         if len(steps):
             last = np.r_[steps[1:] != steps[:-1], True]  # the value after each step's episodes
-            held = run.complete and run.steps_to_criterion is not None
             right = rolling[-1] if held else np.nan
             curves[i] = np.interp(grid, steps[last], rolling[last], left=np.nan, right=right)
     covered = ~np.isnan(curves).all(axis=0)
@@ -439,7 +458,8 @@ def curve_band(
 
 def plot_curves(table: Table, out: Path) -> list[Path]:
     """curves.png and curves.pdf of the table's runs: one panel per algorithm x task, one
-    colour per controller."""
+    colour per controller; each panel's steps run to its runs' largest budget (or steps
+    done), which its title says."""
     rows, cols = len(table.algorithms), len(table.tasks)
     fig, axes = plt.subplots(
         rows, cols, figsize=(max(4.2 * cols, 7.5), 3.2 * rows), squeeze=False, sharey=True
@@ -449,19 +469,19 @@ def plot_curves(table: Table, out: Path) -> list[Path]:
     ):
         ax = axes[i, j]
         panel = [run for run in table.runs if run.algorithm == algorithm and run.task == task]
-        ax.set_title(row_label(algorithm, task))
         ax.set_ylim(0, 1.05)
         ax.grid(alpha=0.3)
-        if i == rows - 1:
-            ax.set_xlabel("environment steps (millions)")
+        ax.set_xlabel("environment steps (millions)")
         if j == 0:
             ax.set_ylabel("rolling task score")
         if not panel:
+            ax.set_title(row_label(algorithm, task))
             ax.text(0.5, 0.5, "no runs", ha="center", va="center", transform=ax.transAxes)
             continue
         ax.axhline(panel[0].criterion, color="k", ls="--", lw=1, label="criterion")
         grid = np.linspace(0, max(max(run.frames, run.budget) for run in panel), GRID_POINTS)
         ax.set_xlim(0, grid[-1] / 1e6)
+        ax.set_title(f"{row_label(algorithm, task)}: 0-{grid[-1] / 1e6:g}M steps")
         for controller in table.controllers:
             group = [run for run in panel if run.controller == controller]
             if not group:
@@ -489,13 +509,15 @@ def analyze(
     seeds: list[int] | None = None,
     bootstrap_seed: int = 0,
     figures: bool = True,
+    window: int | None = None,
 ) -> Table:
     """Find the runs under `paths`, write table.md, table.tex, curves.png, curves.pdf,
     and the view across tasks: aggregate.md, profiles.png, profiles.pdf (the figures
-    only with `figures`)."""
+    only with `figures`); `window`: the criterion over that many episodes instead of
+    each run's own window."""
     from torchrl_actionspaces.aggregate import aggregate_markdown, plot_profiles
 
-    runs, unreadable = find_runs(paths)
+    runs, unreadable = find_runs(paths, window)
     table = make_table(
         runs, algorithms, tasks, controllers, seeds, bootstrap_seed=bootstrap_seed, notes=unreadable
     )
@@ -527,6 +549,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bootstrap-seed", type=int, default=0)
     parser.add_argument("--no-figures", action="store_true", help="write the tables only")
     parser.add_argument(
+        "--window",
+        type=int,
+        help="the criterion over this many episodes (default: each run's own window; a "
+        "compact record must have measured it: the recipes' also_windows)",
+    )
+    parser.add_argument(
         "--compare",
         type=Path,
         metavar="DIR",
@@ -544,6 +572,7 @@ def main(argv: list[str] | None = None) -> int:
             parse_seeds(args.seeds) if args.seeds else None,
             args.bootstrap_seed,
             figures=not args.no_figures,
+            window=args.window,
         )
         reference = args.compare and make_table(  # the same cells, where they are committed
             find_runs([args.compare])[0], table.algorithms, table.tasks, table.controllers

@@ -6,8 +6,9 @@ import inspect
 from functools import partial
 
 import torch
-from torchrl.collectors import Collector
+from torchrl.collectors import Collector, MultiAsyncCollector
 from torchrl.envs import RewardSum, TransformedEnv, VecNormV2
+from torchrl.weight_update import SharedMemWeightSyncScheme
 
 from torchrl_actionspaces.defaults import controller_defaults
 from torchrl_actionspaces.envs import TASKS
@@ -36,14 +37,17 @@ def make_env(
     num_envs: int = 1,
     seed: int | None = None,
     device: str | torch.device = "cpu",
+    algorithm: str = "ppo",
     **settings,
 ) -> TransformedEnv:
     """`TransformedEnv(<Task>Env(num_envs), <Controller>(...))`, the controller first.
 
-    `settings` go to the task env or the controller, whichever takes the name (for
-    example `hole_clearance_m=0.007`, `physics_steps_per_substep=5`, `bound=1.0`,
-    `mass_scale=1.1`). Unknown names, and settings a controller cannot take, raise
-    InputError (a ValueError) listing the valid ones.
+    `algorithm` ("ppo" or "sac") selects the controller's defaults for it (the action
+    bound, and for SAC with inverse dynamics scale and Kp: `defaults.controller_defaults`)
+    beneath `settings`. `settings` go to the task env or the controller, whichever takes
+    the name (for example `hole_clearance_m=0.007`, `physics_steps_per_substep=5`,
+    `bound=1.0`, `mass_scale=1.1`). Unknown names, and settings a controller cannot take,
+    raise InputError (a ValueError) listing the valid ones.
     """
     if task not in TASKS:
         raise InputError(f"unknown task {task!r}; valid tasks: {', '.join(TASKS)}")
@@ -51,6 +55,7 @@ def make_env(
         raise InputError(
             f"unknown controller {controller!r}; valid controllers: {', '.join(CONTROLLERS)}"
         )
+    settings = {**controller_defaults(controller, algorithm), **settings}
     env_cls, ctrl_cls = TASKS[task], CONTROLLERS[controller]
     env_keys = _keywords(env_cls) - {"seed", "device"}
     ctrl_keys = _keywords(ctrl_cls)
@@ -88,22 +93,35 @@ def make_training_env(cfg: dict, algorithm: str, seeds: list[int] | None = None)
             "obs_norm=true normalises over every world of the env, so it would mix the "
             "agents' statistics: train one seed per process with obs_norm"
         )
-    settings = {
-        **controller_defaults(cfg["controller"], algorithm),
-        **cfg["controller_settings"],
-        **cfg["env_settings"],
-    }
     env = make_env(
         cfg["task"],
         cfg["controller"],
         num_envs=cfg["num_envs"] * len(seeds),
         seed=seeds,
-        **settings,
+        algorithm=algorithm,
+        **{**cfg["controller_settings"], **cfg["env_settings"]},
     )
     env.append_transform(RewardSum())
     if cfg["obs_norm"]:
         env.append_transform(VecNormV2(in_keys=["observation"], reduce_batch_dims=True))
     return env
+
+
+class WorkerCollector(MultiAsyncCollector):
+    """TorchRL's asynchronous collector with worker processes (`Collector(num_collectors=k)`),
+    the policy's weights (and buffers) shared in place, so the workers act with every
+    optimizer step as the in-process collector does, and its weight scheme shut down with
+    it. TorchRL leaves that to the scheme's `__del__`, which at interpreter exit waits for
+    a thread that cannot start: a run whose worker had failed hung instead of exiting."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        self.scheme = SharedMemWeightSyncScheme(atomic=False)
+        super().__init__(*args, weight_sync_schemes={"policy": self.scheme}, **kwargs)
+
+    def shutdown(self, *args, **kwargs) -> None:
+        """Stop the workers, then the weight scheme (also when construction failed)."""
+        super().shutdown(*args, **kwargs)
+        self.scheme.shutdown()
 
 
 def make_collector(
@@ -114,27 +132,33 @@ def make_collector(
     total_frames: int,
     num_agents: int = 1,
     **kwargs,
-) -> Collector:
+) -> Collector | WorkerCollector:
     """A TorchRL Collector for at most `total_frames` steps per agent (`cfg["frames_per_batch"]`
     per agent in each batch; a resumed run stops it at its budget): on `env` in this
-    process, or, for one agent, with `cfg["num_collectors"]` worker processes, each
-    building its own env with its own seed."""
+    process, or, for one agent, a WorkerCollector with `cfg["num_collectors"]` worker
+    processes, each building its own env and seeded differently (env and policy noise)."""
     workers = cfg["num_collectors"]
     if workers and num_agents > 1:
         raise InputError(
             "num_collectors > 0 (worker processes) trains one seed per process; "
             "use num_collectors=0 with several seeds"
         )
+    if workers and cfg["obs_norm"]:
+        raise InputError(
+            "obs_norm=true with num_collectors > 0: each worker would normalise with its own "
+            "statistics, which checkpoints and videos do not see; use num_collectors=0"
+        )
     frames_per_batch = cfg["frames_per_batch"] * num_agents
-    collector = Collector(
-        partial(make_training_env, cfg, algorithm) if workers else env,
-        policy,
-        frames_per_batch=frames_per_batch,
-        total_frames=max(total_frames * num_agents, frames_per_batch),
-        num_collectors=workers or None,
-        auto_register_policy_transforms=False,
+    settings = {
+        "frames_per_batch": frames_per_batch,
+        "total_frames": max(total_frames * num_agents, frames_per_batch),
+        "auto_register_policy_transforms": False,
         **kwargs,
+    }
+    if not workers:
+        return Collector(env, policy, **settings)
+    collector = WorkerCollector(
+        [partial(make_training_env, cfg, algorithm)] * workers, policy, **settings
     )
-    if workers:
-        collector.set_seed(cfg["seed"])
+    collector.set_seed(cfg["seed"])
     return collector

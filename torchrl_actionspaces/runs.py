@@ -8,6 +8,11 @@ run ends, `summary.json`; `run.lock` is held by the process training the seed, s
 second run on it (another sweep on the same root, say) stops with an error instead of
 writing over it. Resuming stacks the seeds' checkpoints of the newest frame count they
 all have.
+
+A checkpoint holds tensors and plain data only (dicts, lists, tuples, numbers, strings,
+None: numpy arrays are stored as tensors, TensorDicts as dicts) and is read with
+`torch.load(weights_only=True)`, so that reading one runs no code from it; one written
+before that (issue #34) is refused until `convert_checkpoints` rewrites it.
 """
 
 from __future__ import annotations
@@ -16,6 +21,8 @@ import csv
 import fcntl
 import json
 import os
+import pickle
+import platform
 import random
 import signal
 import socket
@@ -28,7 +35,7 @@ from typing import IO, Any
 import numpy as np
 import torch
 import yaml
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.envs import TransformedEnv
 from tqdm import tqdm
@@ -37,6 +44,7 @@ from torchrl_actionspaces.algorithms.ensemble import PerAgent, agent_slice, stac
 from torchrl_actionspaces.config import check_positive
 from torchrl_actionspaces.errors import InputError, MissingInputError
 from torchrl_actionspaces.measure import EpisodeTracker
+from torchrl_actionspaces.portable import portable_in_force
 
 LOGGER_BACKENDS = ("csv", "wandb", "none")
 KEEP_CHECKPOINTS = 2
@@ -92,8 +100,19 @@ def run_dir_holder(seed_dir: Path) -> str | None:
         return None
 
 
-def make_logger(backend: str, output_dir: Path, exp_name: str, project: str):
-    """A TorchRL logger writing into `output_dir` (wandb strictly offline), or None."""
+def make_logger(
+    backend: str,
+    output_dir: Path,
+    exp_name: str,
+    project: str,
+    *,
+    group: str | None = None,
+    name: str | None = None,
+    config: dict[str, Any] | None = None,
+):
+    """A TorchRL logger writing into `output_dir`, or None. wandb runs strictly offline,
+    one run per call (several can be open in one process: one per seed), named `name`
+    (default `exp_name`) in `group`, with `config` as its hyperparameters."""
     if backend == "none":
         return None
     if backend == "csv":
@@ -105,23 +124,77 @@ def make_logger(backend: str, output_dir: Path, exp_name: str, project: str):
         os.environ.setdefault("WANDB_SILENT", "true")
         from torchrl.record.loggers import WandbLogger
 
-        return WandbLogger(exp_name, offline=True, save_dir=str(output_dir), project=project)
+        return WandbLogger(
+            exp_name,
+            offline=True,
+            save_dir=str(output_dir),
+            project=project,
+            name=name or exp_name,
+            group=group,
+            config=config,
+            reinit="create_new",
+        )
     raise InputError(f"unknown logger.backend {backend!r}; valid: {', '.join(LOGGER_BACKENDS)}")
 
 
 def rng_state() -> dict[str, Any]:
-    """Python, numpy and torch global RNG states."""
+    """Python, numpy and torch global RNG states (numpy's MT19937 key as a uint32 tensor)."""
     return {
         "python": random.getstate(),
-        "numpy": np.random.get_state(),
+        "numpy": to_plain(np.random.get_state()),
         "torch": torch.get_rng_state(),
     }
 
 
 def set_rng_state(state: dict[str, Any]) -> None:
     random.setstate(state["python"])
-    np.random.set_state(state["numpy"])
+    name, key, *rest = state["numpy"]
+    np.random.set_state((name, key.numpy(), *rest))
     torch.set_rng_state(state["torch"])
+
+
+def to_plain(value: Any) -> Any:
+    """`value` with every numpy array as a tensor (same dtype and values, memory shared)
+    and every TensorDict as its nested dict of tensors, inside dicts, lists and tuples."""
+    if isinstance(value, np.ndarray):
+        return torch.from_numpy(value)
+    if isinstance(value, TensorDictBase):
+        return value.to_dict()
+    if isinstance(value, dict):
+        return type(value)((key, to_plain(item)) for key, item in value.items())
+    if isinstance(value, list | tuple):
+        return type(value)(to_plain(item) for item in value)
+    return value
+
+
+def refusal(error: pickle.UnpicklingError) -> str:
+    """What `torch.load(weights_only=True)` refused to build, from its error's message."""
+    found = str(error).partition("WeightsUnpickler error: ")[2].strip()
+    return found.split(" was not an allowed")[0].split("\n")[0].strip() or "an object"
+
+
+CONVERT_COMMAND = "python -m torchrl_actionspaces.convert_checkpoints"
+
+
+class UnsafeCheckpointError(InputError):
+    """A checkpoint holds objects other than tensors and plain data."""
+
+
+def load_checkpoint(path: Path) -> dict[str, Any]:
+    """The payload of checkpoint `path`, read with `torch.load(weights_only=True)`:
+    tensors and plain data only, nothing in the file is run. UnsafeCheckpointError when
+    it holds other objects (a checkpoint from before issue #34, or a hostile one); the
+    errors of an unreadable file (truncated, corrupt) otherwise."""
+    try:
+        return torch.load(path, weights_only=True)
+    except pickle.UnpicklingError as error:
+        raise UnsafeCheckpointError(
+            f"{path} holds not only tensors and plain data ({refusal(error)}) and is not loaded: "
+            "unpickling it could run code from it. If it is a checkpoint of this project "
+            "written before checkpoints became plain data (issue #34), rewrite it with "
+            f"`{CONVERT_COMMAND} {path.parent.parent}` (which reads only the tensors, "
+            "numpy arrays and TensorDicts such checkpoints held)"
+        ) from None
 
 
 def stable_mask(unstable: torch.Tensor, values: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -179,6 +252,26 @@ def code_version() -> str:
     return commit.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
 
 
+def cpu_info(cpuinfo: Path = Path("/proc/cpuinfo")) -> dict[str, Any]:
+    """The CPU a run computes on: its model name and vector extensions (the fma, avx,
+    avx2 and avx512* flags of `cpuinfo`'s first processor, in its order), on which the
+    numbers of a run that is not portable depend (docs/reproducibility.md). Outside
+    Linux, the platform's processor string and no extensions."""
+    try:
+        text = cpuinfo.read_text()
+    except OSError:
+        return {"model": platform.processor() or platform.machine(), "vector_extensions": []}
+    fields: dict[str, str] = {}
+    for line in text.split("\n\n")[0].splitlines():
+        key, _, value = line.partition(":")
+        fields.setdefault(key.strip(), value.strip())
+    flags = fields.get("flags", "").split()
+    return {
+        "model": fields.get("model name", platform.machine()),
+        "vector_extensions": [f for f in flags if f == "fma" or f.startswith("avx")],
+    }
+
+
 def seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed)
@@ -188,11 +281,12 @@ def seed_everything(seed: int) -> None:
 class EnvState:
     """The checkpointable state of a training env, per agent block of worlds, as a
     component for AgentRuns: each block's generator (start states, task randomisation),
-    its worlds (`ArmTaskEnv.world_state`: physics, episode step counts, flags) and the
-    rows of the in-process collector's carried TensorDict (the observation the next
-    step acts on, the episode returns so far); and the transforms' state (observation
-    normalisation, which runs only with one agent). Loaded into the env after the
-    collector's first reset, it continues every episode where the checkpoint left it.
+    its worlds (`ArmTaskEnv.world_state`: physics, episode step counts, flags; its
+    arrays as tensors) and the rows of the in-process collector's carried TensorDict
+    (as a dict: the observation the next step acts on, the episode returns so far); and
+    the transforms' state (observation normalisation, which runs only with one agent).
+    Loaded into the env after the collector's first reset, it continues every episode
+    where the checkpoint left it.
 
     Args:
         env: the training env.
@@ -219,9 +313,9 @@ class EnvState:
             # the carrier (TorchRL has no public accessor) holds the next step's input;
             # its trajectory ids are the collector's own bookkeeping, not the episodes'
             carried = self.collector._carrier.exclude("collector")
-            state["worlds"] = PerAgent([base.world_state(block) for block in blocks])
+            state["worlds"] = PerAgent([to_plain(base.world_state(block)) for block in blocks])
             state["carried"] = PerAgent(
-                [carried[block.start : block.stop].clone() for block in blocks]
+                [to_plain(carried[block.start : block.stop].clone()) for block in blocks]
             )
         return state
 
@@ -232,8 +326,12 @@ class EnvState:
         if self.collector is not None and "worlds" in state:  # older checkpoints: afresh
             blocks = self._blocks(len(state["rng"]))
             for block, worlds in zip(blocks, state["worlds"], strict=True):
-                base.set_world_state(block, worlds)
-            self.collector._carrier.update(torch.cat(list(state["carried"])))
+                base.set_world_state(block, {key: value.numpy() for key, value in worlds.items()})
+            carried = [
+                TensorDict(rows, batch_size=[len(block)])
+                for block, rows in zip(blocks, state["carried"], strict=True)
+            ]
+            self.collector._carrier.update(torch.cat(carried))
 
 
 def _template(component: Any, saved: Any) -> Any:
@@ -276,19 +374,11 @@ class AgentRuns:
         self.exp_names = [
             f"{algorithm}_{cfg['task']}_{cfg['controller']}_seed{seed}" for seed in self.seeds
         ]
-        self.loggers = []
-        for seed, seed_dir, name in zip(self.seeds, self.seed_dirs, self.exp_names, strict=True):
-            (seed_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
-            with open(seed_dir / "config.yaml", "w") as f:
-                yaml.safe_dump(
-                    {"algorithm": algorithm, **cfg, "seed": seed, "seeds": self.seeds},
-                    f,
-                    sort_keys=False,
-                )
-            self.loggers.append(
-                make_logger(cfg["logger"]["backend"], seed_dir, name, cfg["logger"]["project"])
-            )
-        self.trackers = [EpisodeTracker(cfg["window"], cfg["criterion"]) for _ in self.seeds]
+        self.loggers: list = [None] * self.num_agents
+        if not cfg["resume"]:  # a resumed run writes them once its checkpoints have loaded
+            self._open()
+        also = tuple(cfg.get("also_windows") or ())
+        self.trackers = [EpisodeTracker(cfg["window"], cfg["criterion"], also) for _ in self.seeds]
         self.frames = 0  # environment steps per agent
         self.finished = [False] * self.num_agents  # summary written, no more bookkeeping
         self.summaries: list[dict | None] = [None] * self.num_agents
@@ -296,9 +386,28 @@ class AgentRuns:
         self._start = time.monotonic()
         self._last_checkpoint = 0
         self.stop_requested = False
-        self.code = code_version()  # the commit each summary records
+        self.code = code_version()  # the commit each summary records, and the CPU
+        self.cpu = cpu_info()
+        self.portable = portable_in_force()  # started with every portable setting
         self.regrouping = False  # exiting so that the sweep resumes the rest as fewer agents
         self._progress: tqdm | None = None
+
+    def _open(self) -> None:
+        """Write each seed's config.yaml and start its logger."""
+        for k, (seed, seed_dir) in enumerate(zip(self.seeds, self.seed_dirs, strict=True)):
+            (seed_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+            config = {"algorithm": self.algorithm, **self.cfg, "seed": seed, "seeds": self.seeds}
+            with open(seed_dir / "config.yaml", "w") as f:
+                yaml.safe_dump(config, f, sort_keys=False)
+            self.loggers[k] = make_logger(
+                self.cfg["logger"]["backend"],
+                seed_dir,
+                self.exp_names[k],
+                self.cfg["logger"]["project"],
+                group=f"{self.algorithm}/{self.cfg['task']}/{self.cfg['controller']}",
+                name=f"seed{seed}",
+                config=config,
+            )
 
     @property
     def active(self) -> list[int]:
@@ -365,13 +474,16 @@ class AgentRuns:
 
     def resume(self, components: dict[str, Any]) -> None:
         """Load the newest frame count every seed has a readable checkpoint of (a corrupt
-        one is skipped with a warning) into `components` and the runs' counters."""
+        one is skipped with a warning) into `components` and the runs' counters;
+        UnsafeCheckpointError at one that holds more than tensors and plain data."""
         for frames in self._common_frames():
             payloads = []
             for k in range(self.num_agents):
                 path = self.seed_dirs[k] / "checkpoints" / f"ckpt_{frames:012d}.pt"
                 try:
-                    payloads.append(torch.load(path, weights_only=False))
+                    payloads.append(load_checkpoint(path))
+                except UnsafeCheckpointError:
+                    raise
                 except Exception as error:  # a truncated or corrupt file: try an older one
                     warnings.warn(
                         f"checkpoint {path} is unreadable ({error}); trying an older one",
@@ -392,6 +504,7 @@ class AgentRuns:
         for tracker, payload in zip(self.trackers, payloads, strict=True):
             tracker.load_state_dict(payload["tracker"])
         set_rng_state(payloads[0]["rng"])
+        self._open()
 
     def checkpoint_due(self) -> bool:
         return self.frames - self._last_checkpoint >= self.cfg["checkpoint_interval"]
@@ -430,7 +543,7 @@ class AgentRuns:
                     if tracker.rolling is not None:
                         scalars["rolling_score"] = tracker.rolling
                     self.log(scalars, k, step=self.frames + steps)
-                if self.cfg["stop_at_criterion"] and tracker.steps_to_criterion is not None:
+                if self.cfg["stop_at_criterion"] and tracker.reached_all:
                     reached.append(k)
         self.frames += steps
         bar = self.progress()
@@ -497,11 +610,14 @@ class AgentRuns:
                 "final_rolling_metric": tracker.rolling,
                 "window": tracker.window,
                 "criterion": tracker.criterion,
+                "steps_to_criterion_by_window": tracker.steps_by_window(),
                 "episodes": len(tracker.scores),
                 "unstable_episodes": tracker.unstable,
                 "wall_time_s": round(self.wall_time_s, 2),
                 "agents_in_process": self.num_agents,
                 "code": self.code,
+                "cpu": self.cpu,
+                "portable": self.portable,
             }
             self.write_episodes(k)
             tmp = self.seed_dirs[k] / "summary.json.tmp"
@@ -509,6 +625,8 @@ class AgentRuns:
                 json.dump(summary, f, indent=2)
             os.replace(tmp, self.seed_dirs[k] / "summary.json")
             self.finished[k] = True
+            if self.loggers[k] is not None:
+                self.loggers[k].close()  # a wandb run is finished: its files are complete
             self._locks[k].close()  # its bookkeeping is over: the seed is free
             self.summaries[k] = summary
             summaries.append(summary)
