@@ -22,7 +22,7 @@ CHECKPOINT = {"ppo": 1024, "sac": 165}
 def train(name: str, out: Path, seeds: str, frames: int, *extra: str) -> None:
     recipe(name).main(
         [
-            *SMALL[name],
+            *(arg for arg in SMALL[name] if not arg.startswith("compile=")),  # from extra
             f"output_dir={out}",
             f"seeds={seeds}",
             f"total_frames={frames}",
