@@ -10,7 +10,10 @@ alike:
   conditional numerical reproducibility, the one branch MKL runs alike on Intel and
   other CPUs (its AVX2 branch falls back to the CPU's own dispatch on AMD);
 - numpy's BLAS (OpenBLAS, the envs' small matrix products): its Haswell kernels;
-- numpy's own SIMD loops: AVX2 (its X86_V3 group), not AVX-512.
+- numpy's own SIMD loops: AVX2 (its X86_V3 group), not AVX-512;
+- the compiled SAC update (`compile=true`, inductor's C++ kernels): its vector code at
+  AVX2 (inductor follows ATEN_CPU_CAPABILITY) and the compiler's `-march=haswell` for
+  the rest, where it would take `-march=native`.
 
 Left alone, as the same on every AVX2 CPU: numba's kernels (compiled for the host, but
 without fastmath, so LLVM keeps their IEEE arithmetic on any target: compiled for a
@@ -37,6 +40,7 @@ PORTABLE_ENV = {
     "MKL_CBWR": "COMPATIBLE",
     "OPENBLAS_CORETYPE": "Haswell",
     "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR",
+    "TORCHINDUCTOR_CPP_MARCH": "haswell",
 }
 
 
