@@ -4,8 +4,10 @@
 # the 8 pushing cells (the paper's observation, and the pushing rows of the diagnosis),
 # SAC hammering with joint PD (its bound), SAC peg insertion with inverse dynamics and
 # torque (their bounds) and with joint PD (its budget). Five seeds per cell in one
-# process, PPO 1M and SAC 1M environment steps per seed, each seed stopping once the
-# criterion is reached over both 100 and 500 episodes (window_500). Compact records.
+# process, PPO 1M and SAC 1M environment steps per seed (SAC peg insertion with joint PD
+# and torque 2M, as the authors' SAC peg files; SAC runs the compiled update), each seed
+# stopping once the criterion is reached over both 100 and 500 episodes (window_500).
+# Compact records.
 #
 #   ROOT=/work/runs/reproduction bash docs/results/reproduction/commands.sh [ppo|sac]
 #
@@ -24,8 +26,10 @@ sweep() {
 case "${1:-all}" in
     ppo|all) sweep --algorithms ppo --tasks pushing --total-frames ppo=1000000 ;;&
     sac|all)
+        sweep --algorithms sac --tasks pushing --total-frames sac=1000000
         sweep --algorithms sac --tasks hammer --controllers joint_pd --total-frames sac=1000000
-        sweep --algorithms sac --tasks peg_insertion \
-            --controllers inverse_dynamics,joint_pd,torque --total-frames sac=1000000
-        sweep --algorithms sac --tasks pushing --total-frames sac=1000000 ;;
+        sweep --algorithms sac --tasks peg_insertion --controllers inverse_dynamics \
+            --total-frames sac=1000000
+        sweep --algorithms sac --tasks peg_insertion --controllers joint_pd,torque \
+            --total-frames sac=2000000 ;;
 esac
