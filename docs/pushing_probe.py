@@ -2,14 +2,16 @@
 error against the target, for each seed of each PPO pushing cell.
 
     python docs/pushing_probe.py --study /work/runs/study [--ablation /work/runs/ablation]
+    python docs/pushing_probe.py --reproduction /work/runs/reproduction
 
 Reads the final checkpoints under the sweep's --root (not committed) and writes
-`docs/results/study/pushing_final_pose.md`. Per seed: the episode with the mean action
-(pushing's start is fixed, so one episode says it all) and 32 episodes sampled from the
-policy (evaluation seed 0): the score (1 - |dp| / 10 cm), dp = p_block - p_target (cm)
-and |dtheta| = |rotvec(R_target R_block^T)| (degrees; 45 at the start). `--ablation`
-adds the `push_observation` row's seeds (the released profile with the paper's
-26-number observation).
+`docs/results/study/pushing_final_pose.md` (`--study`) or
+`docs/results/reproduction/pushing_final_pose.md` (`--reproduction`, the second study).
+Per seed: the episode with the mean action (pushing's start is fixed, so one episode
+says it all) and 32 episodes sampled from the policy (evaluation seed 0): the score
+(1 - |dp| / 10 cm), dp = p_block - p_target (cm) and |dtheta| = |rotvec(R_target
+R_block^T)| (degrees; 45 at the start). `--ablation` adds the `push_observation` row's
+seeds (the released profile with the paper's 26-number observation).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from torchrl_actionspaces.evaluate import evaluation_env, run_episodes
 from torchrl_actionspaces.policy import LoadedPolicy, load_policies
 from torchrl_actionspaces.sweep import CONTROLLER_ORDER
 
-OUT = Path(__file__).parent / "results" / "study" / "pushing_final_pose.md"
+RESULTS = Path(__file__).parent / "results"
 SAMPLED = 32
 
 
@@ -55,32 +57,48 @@ def rows(label: str, run_dir: Path) -> list[str]:
     return lines
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--study", type=Path, required=True, help="the study's sweep --root")
-    parser.add_argument("--ablation", type=Path, help="the ablation's ROOT")
-    args = parser.parse_args()
-    torch.set_num_threads(1)
+def write(out: Path, command: str, blocks: list[tuple[str, Path]]) -> None:
+    """The table of every (label, cell directory) in `blocks` into `out`."""
     lines = [
-        "Where the trained PPO pushing policies leave the block (`python docs/pushing_probe.py"
-        " --study ROOT --ablation ROOT`, from the final checkpoints). Start: dp = (0, -10, 0)"
-        " cm, |dtheta| = 45 deg.",
+        f"Where the trained PPO pushing policies leave the block (`python docs/pushing_probe.py"
+        f" {command}`, from the final checkpoints). Start: dp = (0, -10, 0) cm, |dtheta| = "
+        "45 deg.",
         "",
         "| cell | seed | trained (M steps) | mean action: score | dp_x (cm) | dp_y (cm) "
         f"| dtheta (deg) | {SAMPLED} sampled: score | abs dp (cm) | dtheta (deg) |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for controller in CONTROLLER_ORDER:
-        label = CONTROLLER_LABELS[controller]
-        lines += rows(label, args.study / "ppo" / "pushing" / controller)
-    if args.ablation is not None:
-        for controller in ("impedance", "inverse_dynamics"):
-            label = f"{CONTROLLER_LABELS[controller]}, `push_observation`"
-            lines += rows(
-                label, args.ablation / "push_observation" / "ppo" / "pushing" / controller
-            )
-    OUT.write_text("\n".join(lines) + "\n")
+    for label, run_dir in blocks:
+        lines += rows(label, run_dir)
+    out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--study", type=Path, help="the first study's sweep --root")
+    parser.add_argument("--ablation", type=Path, help="the ablation's ROOT (with --study)")
+    parser.add_argument("--reproduction", type=Path, help="the second study's sweep --root")
+    args = parser.parse_args()
+    if args.study is None and args.reproduction is None:
+        parser.error("give --study, --reproduction or both")
+    torch.set_num_threads(1)
+    if args.study is not None:
+        blocks = [
+            (CONTROLLER_LABELS[c], args.study / "ppo" / "pushing" / c) for c in CONTROLLER_ORDER
+        ]
+        command = "--study ROOT"
+        if args.ablation is not None:
+            command += " --ablation ROOT"
+            for controller in ("impedance", "inverse_dynamics"):
+                label = f"{CONTROLLER_LABELS[controller]}, `push_observation`"
+                cell = args.ablation / "push_observation" / "ppo" / "pushing" / controller
+                blocks.append((label, cell))
+        write(RESULTS / "study" / "pushing_final_pose.md", command, blocks)
+    if args.reproduction is not None:
+        root = args.reproduction / "ppo" / "pushing"
+        blocks = [(CONTROLLER_LABELS[c], root / c) for c in CONTROLLER_ORDER]
+        write(RESULTS / "reproduction" / "pushing_final_pose.md", "--reproduction ROOT", blocks)
 
 
 if __name__ == "__main__":
