@@ -14,11 +14,12 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # The comparison, small: PPO on hammering with each of the four controllers, one seed,
-# 500k steps each, the study's headline profile (released), four runs at once, then the
+# each until the criterion (the study's protocol) or 500k steps, the study's headline
+# profile (released), four runs at once, then the
 # table, the curves, and the same cells of the committed study beside them. Running it
 # again skips the runs already complete.
 DEMO_ROOT ?= runs/demo
-DEMO_ARGS ?= --tasks hammer --algorithms ppo --seeds 0 --total-frames 500000 --jobs 4 profile=released
+DEMO_ARGS ?= --tasks hammer --algorithms ppo --seeds 0 --total-frames 500000 --jobs 4 profile=released stop_at_criterion=true
 STUDY ?= docs/results/study
 
 demo: $(STAMP)
