@@ -31,9 +31,10 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from torchrl_actionspaces.envs.perturbations import DelayLine, check_perturbations, perturb_world
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.render import SceneRenderer
-from torchrl_actionspaces.robot import NUM_JOINTS, TORQUE_LIMIT_NM, scene_model
+from torchrl_actionspaces.robot import NUM_JOINTS, TOOL_SITES, TORQUE_LIMIT_NM, scene_model
 from torchrl_actionspaces.rotations import cross
 
 SUBSTEP_DT_S = 0.01
@@ -48,6 +49,7 @@ OBS_JOINT_SCALE = 10.0
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 _STATE_INTEGRATION = int(mujoco.mjtState.mjSTATE_INTEGRATION)
 REWARD_AGGREGATIONS = ("sum", "mean", "last")
+NOISE_STREAM = 0x6E6F  # appended to the env's seeds: the observation noise's generator
 
 
 def _usable_device(device: str | torch.device) -> torch.device:
@@ -100,6 +102,14 @@ class ArmTaskEnv(EnvBase):
         reward_aggregation: how an output's reward combines the substep rewards r dt
             since the last output, with TorchRL's `MultiAction` names: "sum" (the
             paper's), "mean" (over the substeps the world ran) or "last".
+        payload_kg, friction_scale, damping_scale, torque_gain, actuation_delay_substeps:
+            the world unlike the controller's model of it (`envs/perturbations.py`): a
+            point mass (kg) at the tool site, all sliding friction x, the arm's joint
+            damping x, the actuators' torque x, and the torque applied that many
+            substeps late. The defaults (0, 1, 1, 1, 0) leave the world as modelled.
+        observation_noise_std: standard deviation of Gaussian noise added to each
+            observation entry (its units), one value or one per entry; 0: none. Drawn
+            from a generator of its own, seeded with the env's seed.
     """
 
     scene: str
@@ -128,6 +138,12 @@ class ArmTaskEnv(EnvBase):
         tool_friction: float | None = None,
         scene_friction: float | None = None,
         reward_aggregation: str = "sum",
+        payload_kg: float = 0.0,
+        friction_scale: float = 1.0,
+        damping_scale: float = 1.0,
+        torque_gain: float = 1.0,
+        actuation_delay_substeps: int = 0,
+        observation_noise_std: float | Sequence[float] = 0.0,
     ) -> None:
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
             raise InputError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -161,6 +177,9 @@ class ArmTaskEnv(EnvBase):
         for part, value in friction.items():
             if value is not None and not value >= 0:
                 raise ValueError(f"{part}_friction must be non-negative, got {value}")
+        check_perturbations(
+            payload_kg, friction_scale, damping_scale, torque_gain, actuation_delay_substeps
+        )
         super().__init__(device=_usable_device(device), batch_size=torch.Size([num_envs]))
         self.num_envs = num_envs
         self.physics_steps_per_substep = physics_steps_per_substep
@@ -169,6 +188,22 @@ class ArmTaskEnv(EnvBase):
         self.torque_limit_nm = limit
         self.model.actuator_ctrlrange[:NUM_JOINTS] = np.stack([-limit, limit], axis=1)
         set_sliding_friction(self.model, friction)
+        perturb_world(
+            self.model, self.model.site(TOOL_SITES[self.tool]).id, payload_kg=payload_kg,
+            friction_scale=friction_scale, damping_scale=damping_scale, torque_gain=torque_gain,
+        )  # fmt: skip
+        self._delay = (
+            DelayLine(num_envs, actuation_delay_substeps) if actuation_delay_substeps else None
+        )
+        noise = np.asarray(observation_noise_std, dtype=np.float64)
+        if noise.ndim > 1 or noise.size not in (1, self.observation_size):
+            raise InputError(
+                f"observation_noise_std must be one value or {self.observation_size} "
+                f"(one per observation entry), got shape {noise.shape}"
+            )
+        if not (np.isfinite(noise).all() and (noise >= 0).all()):
+            raise InputError(f"observation_noise_std must be finite and >= 0, got {noise}")
+        self._noise_std = np.broadcast_to(noise, (self.observation_size,)) if noise.any() else None
         # persistent: each world keeps its MjData, whose positions and velocities are
         # computed at the new state after every step (the next step reuses them)
         self.batch = mujoco.batch.Batch(
@@ -259,6 +294,8 @@ class ArmTaskEnv(EnvBase):
         divergence, accumulate the reward (see `substep`)."""
         previous_qpos = self._previous_qpos
         active = np.flatnonzero(~self._finished) if any_finished else None
+        if self._delay is not None:
+            self._delay.shift(self._ctrl)
         if active is None or active.size:
             self.batch.step(ids=active, nstep=self.physics_steps_per_substep, stage=_STAGE_VEL)
         batch = self.batch
@@ -391,8 +428,13 @@ class ArmTaskEnv(EnvBase):
             reward = self._reward_sum / np.maximum(ran, 1)
         else:
             reward = self._reward_last.copy()
+        observation = self._observation()
+        if self._noise_std is not None:
+            observation = observation + self._noise_rng.normal(
+                0.0, self._noise_std, observation.shape
+            )
         out = {
-            "observation": self._observation(),
+            "observation": observation,
             "metric": self._metric(),
             "reward": reward,
             "finished": self._finished.copy(),
@@ -471,6 +513,8 @@ class ArmTaskEnv(EnvBase):
         self._output_substeps[index] = 0
         self._finished[index] = False
         self._unstable[index] = False
+        if self._delay is not None:
+            self._delay.restart(index)
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         mask = None if tensordict is None else tensordict.get("_reset", None)
@@ -498,6 +542,10 @@ class ArmTaskEnv(EnvBase):
         self._rngs = [np.random.default_rng(s) for s in seeds]
         self._block_size = self.num_envs // len(seeds)
         self.rng = self._rngs[0]
+        # observation noise: its own stream, so the worlds' draws stay those without it
+        self._noise_rng = np.random.default_rng(
+            None if None in seeds else [*map(int, seeds), NOISE_STREAM]
+        )
 
     def world_state(self, indices: Sequence[int]) -> dict[str, np.ndarray]:
         """Everything the future of the worlds `indices` depends on, as arrays with one
@@ -518,6 +566,9 @@ class ArmTaskEnv(EnvBase):
         }
         for name in self.world_records:
             state[name] = getattr(self, name)[index].copy()
+        if self._delay is not None:  # (worlds, delay, 7), oldest first
+            state["delay_queue"] = self._delay.queue[:, index].transpose(1, 0, 2).copy()
+            state["delay_fresh"] = self._delay.fresh[index].copy()
         return state
 
     def set_world_state(self, indices: Sequence[int], state: dict[str, np.ndarray]) -> None:
@@ -533,15 +584,22 @@ class ArmTaskEnv(EnvBase):
         self._unstable[index] = state["unstable"]
         for name in self.world_records:
             getattr(self, name)[index] = state[name]
+        if self._delay is not None:
+            self._delay.queue[:, index] = state["delay_queue"].transpose(1, 0, 2)
+            self._delay.fresh[index] = state["delay_fresh"]
         self.batch.forward(ids=index, stage=_STAGE_VEL)
 
     def rng_state(self) -> list[dict]:
-        """The state of each block's generator (for checkpoints)."""
-        return [rng.bit_generator.state for rng in self._rngs]
+        """The state of each block's generator, then the observation noise's if there is
+        noise (for checkpoints)."""
+        return [rng.bit_generator.state for rng in self._state_rngs()]
 
     def set_rng_state(self, state: list[dict]) -> None:
-        for rng, saved in zip(self._rngs, state, strict=True):
+        for rng, saved in zip(self._state_rngs(), state, strict=True):
             rng.bit_generator.state = saved
+
+    def _state_rngs(self) -> list[np.random.Generator]:
+        return self._rngs + ([self._noise_rng] if self._noise_std is not None else [])
 
 
 @numba.njit(cache=True)
