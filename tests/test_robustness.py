@@ -1,0 +1,106 @@
+"""The robustness grid (`torchrl_actionspaces.robustness`): each row reaches the world or
+the controller it names, and an evaluation of an exported actor under the grid is what
+the evaluator gives for the same actor and settings."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from torchrl_actionspaces import robustness
+from torchrl_actionspaces.config import load_config
+from torchrl_actionspaces.evaluate import evaluation_env
+from torchrl_actionspaces.export import FORMAT
+
+RECIPES = Path(__file__).resolve().parents[1] / "recipes"
+SCALE = np.linspace(0.1, 1.0, 28)  # hammering: 28 observation entries
+
+
+def ppo_config(task: str, controller: str) -> dict:
+    cfg = load_config(RECIPES / "ppo.yaml", [f"task={task}", f"controller={controller}"])
+    return {**dict(cfg), "algorithm": "ppo"}
+
+
+def random_actor(tmp_path: Path, task: str = "hammer", controller: str = "impedance") -> Path:
+    """An exported PPO actor with random weights (the format `export` writes)."""
+    cfg = ppo_config(task, controller)
+    env = evaluation_env(cfg, "ppo", 1, 0)
+    space = env.action_spec.space
+    sizes = [env.observation_spec["observation"].shape[-1], 64, 64, env.action_spec.shape[-1]]
+    torch.manual_seed(0)
+    weights = {}
+    for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
+        weights[f"mlp.{2 * i}.weight"] = 0.1 * torch.randn(n_out, n_in)
+        weights[f"mlp.{2 * i}.bias"] = torch.zeros(n_out)
+    weights["log_std"] = torch.zeros(sizes[-1])
+    name = f"ppo_{task}_{controller}_seed0"
+    spec = {
+        "format": FORMAT, "algorithm": "ppo", "task": task, "controller": controller,
+        "seed": 0, "frames": 0, "layer_sizes": sizes, "activation": "tanh",
+        "action_low": space.low.reshape(-1).tolist(),
+        "action_high": space.high.reshape(-1).tolist(), "weights": f"{name}.pt",
+        "config": cfg, "distribution": "gaussian", "scale_min": 1e-3,
+    }  # fmt: skip
+    torch.save(weights, tmp_path / f"{name}.pt")
+    path = tmp_path / f"{name}.json"
+    path.write_text(json.dumps(spec))
+    return path
+
+
+@pytest.mark.parametrize("name", list(robustness.GRID))
+def test_each_perturbation_reaches_what_it_names(name):
+    """The evaluation env built from a row's config: the controller's model masses, or
+    the world's tool mass, friction, damping, actuator gain, delay or noise, as named;
+    the other settings as nominal."""
+    cfg = ppo_config("hammer", "impedance")
+    env = evaluation_env(robustness.perturbed_config(cfg, name, SCALE), "ppo", 1, 0)
+    nominal = evaluation_env(cfg, "ppo", 1, 0)
+    base, controller = env.base_env, env.transform[0]
+    tool = base.model.body("tool").id
+    row = robustness.GRID[name]
+    value = None if row is None else row[2]
+    assert controller.mass_scale == (value if "model mass" in name else 1.0)
+    added = base.model.body_mass[tool] - nominal.base_env.model.body_mass[tool]
+    assert added == pytest.approx(1.0 if name == "payload 1 kg" else 0.0)
+    friction = base.model.geom_friction[:, 0] / nominal.base_env.model.geom_friction[:, 0]
+    np.testing.assert_allclose(friction, value if "friction" in name else 1.0)
+    damping = base.model.dof_damping[:7] / nominal.base_env.model.dof_damping[:7]
+    np.testing.assert_allclose(damping, value if "damping" in name else 1.0)
+    gain = base.model.actuator_gainprm[:7, 0]
+    np.testing.assert_allclose(gain, value if "gain" in name else 1.0)
+    assert (base._delay is not None) == ("delay" in name)
+    if "noise" in name:
+        np.testing.assert_allclose(base._noise_std, value * SCALE)
+    else:
+        assert base._noise_std is None
+
+
+def test_the_grid_evaluation_matches_the_evaluator_and_measures_the_noise_scale(tmp_path):
+    """Two episodes per row: the nominal row's scores are those `evaluate_policy` gives
+    the same actor with its own config; the observation scale is the std of the nominal
+    observations, entry by entry; a noisy row's scores come from the noisy env."""
+    actor = random_actor(tmp_path)
+    out = tmp_path / "out"
+    names = ["nominal", "model mass x0.8", "observation noise 5%"]
+    results = robustness.evaluate_grid([actor], out, 2, names)
+    entry = json.loads((out / actor.name).read_text())
+    assert entry == results[actor.name] and list(entry["perturbations"]) == names
+    direct, _ = robustness.evaluate_policy(robustness.agent_of(actor), 2, deterministic=True)
+    task, seen, _ = robustness.nominal_observations(actor, 2)
+    assert [round(s, 4) for s in direct["scores"]] == entry["perturbations"]["nominal"]["scores"]
+    scale = json.loads((out / robustness.SCALE_FILE).read_text())[task]
+    np.testing.assert_allclose(scale, seen.double().std(0).numpy())
+    assert len(seen) == 2 * 30 and min(scale) >= 0 and max(scale) > 0  # 2 worlds x 30 steps
+    cfg = robustness.perturbed_config(json.loads(actor.read_text())["config"], names[2], scale)
+    noisy, _ = robustness.evaluate_policy(robustness.agent_of(actor, cfg), 2, deterministic=True)
+    assert [round(s, 4) for s in noisy["scores"]] == entry["perturbations"][names[2]]["scores"]
+
+
+def test_an_unknown_perturbation_and_a_missing_scale_are_refused():
+    cfg = ppo_config("hammer", "impedance")
+    with pytest.raises(KeyError, match="valid"):
+        robustness.perturbed_config(cfg, "gravity x2")
+    with pytest.raises(ValueError, match="observation scale"):
+        robustness.perturbed_config(cfg, "observation noise 1%")
