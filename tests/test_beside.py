@@ -44,8 +44,11 @@ def test_each_cell_shows_what_changed_and_both_studies(tmp_path):
         steps = [100_000, 200_000, 300_000, None, None][seed]
         late = None if steps is None or seed == 2 else steps + 50_000
         record(second, "sac/hammer/joint_pd", seed, 1_000_000, w100=steps, w500=late)
-    text = beside.beside(second, first)
+    grid, text = beside.beside(second, first).split("\n\n", 1)
     (row,) = [line for line in text.splitlines() if line.startswith("| SAC, hammering")]
+    grid_rows = {line.split(" | ")[0]: line.split(" | ")[1:] for line in grid.splitlines()}
+    assert grid_rows["| SAC, hammering"][2].startswith("0.30 [")  # joint PD
+    assert grid_rows["| SAC, pushing"] == ["running"] * 3 + ["running |"]
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1] == "`sac_hammer_joint_pd_bound`, budget 0.5M -> 1M"
     assert cells[2:4] == ["not reached within 0.5 (5)", "0/5"]
@@ -64,8 +67,8 @@ def test_a_pushing_cell_names_its_two_corrections():
 
 
 def test_the_committed_table_is_what_the_committed_records_give(monkeypatch):
-    """The reproduction page's command gives the committed beside.md byte for byte, and
-    the page shows it."""
+    """The reproduction page's command gives the committed beside.md byte for byte; the
+    page shows it and the results page its grid (the second study as Table I)."""
     monkeypatch.chdir(ROOT)
     text = beside.beside(
         Path("docs/results/reproduction"), Path("docs/results/study"), [0, 1, 2, 3, 4]
@@ -73,3 +76,5 @@ def test_the_committed_table_is_what_the_committed_records_give(monkeypatch):
     assert text == COMMITTED.read_text()
     page = (RESULTS / "reproduction" / "README.md").read_text()
     assert all(line in page for line in text.splitlines() if line.startswith("|"))
+    grid = text.split("\n\n")[0]
+    assert grid.startswith("|  | impedance") and grid in (RESULTS / "README.md").read_text()

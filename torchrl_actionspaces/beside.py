@@ -31,6 +31,15 @@ from torchrl_actionspaces.profiles import CORRECTIONS
 
 WINDOWS = (100, 500)
 EVERY_CELL = ("window_500",)  # corrections that change the measurement, not the cell
+# The second study's cells (docs/results/reproduction/commands.sh): algorithm, task,
+# controllers; the paper reached the criterion in each but SAC pushing with torque.
+SECOND_STUDY = {
+    ("ppo", "pushing"): ("impedance", "inverse_dynamics", "joint_pd", "torque"),
+    ("sac", "peg_insertion"): ("inverse_dynamics", "joint_pd", "torque"),
+    ("sac", "hammer"): ("joint_pd",),
+    ("sac", "pushing"): ("impedance", "inverse_dynamics", "joint_pd", "torque"),
+}
+GRID_CONTROLLERS = ("impedance", "inverse_dynamics", "joint_pd", "torque")
 
 
 def reached(cell: Cell) -> str:
@@ -85,14 +94,32 @@ def beside_markdown(first: Table, second: dict[int, Table]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def grid_markdown(table: Table) -> str:
+    """The second study as Table I: a row per algorithm x task it holds, its cells'
+    medians over 100 episodes; "running" for a cell with no seed yet, "" for a cell
+    outside it (the first study's stands)."""
+    header = [""] + [CONTROLLER_LABELS[c] for c in GRID_CONTROLLERS]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for (algorithm, task), controllers in SECOND_STUDY.items():
+        row = [row_label(algorithm, task)]
+        for controller in GRID_CONTROLLERS:
+            cell = table.cells.get((algorithm, task, controller), Cell())
+            row.append(
+                cell.text() if cell.values else "running" if controller in controllers else ""
+            )
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def beside(second: Path, first: Path, seeds: list[int] | None = None) -> str:
-    """`beside_markdown` of the runs under `second` against the same cells under `first`."""
+    """`grid_markdown` of the runs under `second`, then `beside_markdown` against the
+    same cells under `first`."""
     tables = {window: make_table(find_runs([second], window)[0], seeds=seeds) for window in WINDOWS}
     main = tables[WINDOWS[0]]
     reference = make_table(
         find_runs([first])[0], main.algorithms, main.tasks, main.controllers, main.seeds
     )
-    return beside_markdown(reference, tables)
+    return grid_markdown(main) + "\n" + beside_markdown(reference, tables)
 
 
 def main(argv: list[str] | None = None) -> int:
