@@ -1,10 +1,10 @@
 # PPO (paper Table II; stable-baselines PPO2 where the paper is silent).
 # Override any key on the command line: python recipes/ppo.py task=hammer lr=1e-3
 task: hammer               # peg_insertion | hammer | pushing
-controller: impedance      # torque | joint_pd | inverse_dynamics | impedance
+controller: impedance      # torque | joint_pd | inverse_dynamics | impedance | osc | variable_impedance
 seed: 0                    # one agent; seeds overrides it
 seeds: null                # e.g. 0-4 or 0,3,7: one agent per seed in this process
-profile: paper             # paper | released (torchrl_actionspaces/profiles.py)
+profile: paper             # paper | released | reproduction (torchrl_actionspaces/profiles.py)
 released: ""               # differences switched to their released value, e.g. ppo_lr,hammer_episode
 paper: ""                  # differences switched to their paper value
 total_frames: 1000000      # environment (policy) steps per agent, summed over its envs

@@ -1,11 +1,11 @@
 # SAC, first version with a state-value network (paper Table II; stable-baselines SAC
 # where the paper is silent). Override any key: python recipes/sac.py task=pushing
 task: hammer               # peg_insertion | hammer | pushing
-controller: impedance      # torque | joint_pd | inverse_dynamics | impedance
+controller: impedance      # torque | joint_pd | inverse_dynamics | impedance | osc | variable_impedance
 seed: 0                    # one agent; seeds overrides it
 seeds: null                # e.g. 0-4 or 0,3,7: one agent per seed in this process
-profile: paper             # paper | released (torchrl_actionspaces/profiles.py)
-released: ""               # differences switched to their released value, e.g. ppo_lr,hammer_episode
+profile: paper             # paper | released | reproduction (torchrl_actionspaces/profiles.py)
+released: ""               # differences switched to their released value, e.g. sac_reward_scale,budget
 paper: ""                  # differences switched to their paper value
 total_frames: 250000       # environment (policy) steps (released budgets 250k-500k)
 output_dir: runs/sac_hammer_impedance  # seed<k>/ inside for each seed

@@ -1,4 +1,4 @@
-"""The analysis on synthetic run directories with known answers (SPEC sections 7, 10)."""
+"""The analysis on synthetic run directories with known answers."""
 
 import json
 import struct

@@ -49,6 +49,17 @@ def cli_error(capsys, main, argv: list[str], prog: str = "ppo.py") -> str:
             ["env_settings.physics_steps_per_substep=0"],
             "physics_steps_per_substep must be a positive integer, got 0",
         ),
+        (
+            "ppo",
+            ["env_settings.episode_substeps=0"],
+            "episode_substeps must be a positive integer, got 0",
+        ),
+        ("ppo", ["env_settings.observation=pixels"], "unknown observation 'pixels'; valid:"),
+        (
+            "sac",
+            ["controller=joint_pd", "controller_settings.kd_from=mass"],
+            "unknown kd_from 'mass'; valid choices: scaled, unscaled",
+        ),
         ("sac", ["window=0"], "window must be positive, got 0"),
         ("ppo", ["lr=-1"], "lr must be positive, got -1.0"),
         ("ppo", ["clip_epsilon=0"], "clip_epsilon must be positive, got 0.0"),

@@ -1,7 +1,8 @@
-"""Physics of the four controllers (SPEC section 5), each driving a free-space plant.
+"""Physics of the paper's four controllers (the laws in README.md, "The six action
+spaces"), each driving a free-space plant.
 
-The plant is the arm + tool alone (conftest.FreeSpacePlant), stepped with MuJoCo's Euler
-integrator at 0.01 s, the same as the task envs.
+The plant is the arm + tool alone (`tests/plant.py`, `FreeSpacePlant`), stepped with
+MuJoCo's Euler integrator at 0.01 s, the same as the task envs.
 """
 
 import mujoco

@@ -1,4 +1,4 @@
-"""`evaluate` on short trained runs: eval.json, its scores, the video (SPEC section 10)."""
+"""`evaluate` on short trained runs: eval.json, its scores, the video."""
 
 import json
 

@@ -1,4 +1,4 @@
-"""The batched base env and the hammering task (SPEC sections 3, 4.2, 10)."""
+"""The batched base env (its 100 Hz substeps and 10 Hz steps) and the hammering task."""
 
 import numpy as np
 import pytest

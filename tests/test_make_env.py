@@ -1,4 +1,4 @@
-"""make_env composes every task with every controller (SPEC section 10)."""
+"""make_env composes every task with every controller."""
 
 import numpy as np
 import pytest
@@ -96,7 +96,7 @@ def test_settings_reach_env_and_controller():
     ],
 )
 def test_impedance_scales_and_frame_follow_the_task(task, expected):
-    """SPEC 5: s_p = 0.3 m, s_r = 0.1 rad in the peg-tip frame for peg insertion;
+    """s_p = 0.3 m, s_r = 0.1 rad in the peg-tip frame for peg insertion;
     0.9 m, 0.3 rad in the world frame for hammering and pushing; explicit settings win."""
     ctrl = make_env(task, "impedance").transform
     assert (ctrl.position_scale_m, ctrl.rotation_scale_rad, ctrl.position_frame) == expected

@@ -1,4 +1,4 @@
-"""Steps to criterion (SPEC section 7) on synthetic score sequences."""
+"""Steps to criterion (`measure.steps_to_criterion`) on synthetic score sequences."""
 
 import numpy as np
 import pytest

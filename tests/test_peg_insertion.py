@@ -1,4 +1,4 @@
-"""The peg insertion task (SPEC 4.1): hole, randomised start, observation, reward, metric."""
+"""The peg insertion task: hole, randomised start, observation, reward, metric."""
 
 import mujoco
 import numpy as np

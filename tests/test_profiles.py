@@ -85,8 +85,9 @@ def _same(a, b) -> bool:
     return np.allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float), rtol=0, atol=0)
 
 
-# The released configuration per cell, written from ../shared/RELEASED.md sections 3-4
-# (independently of profiles.py).
+# The released configuration per cell, written from the released code's configs
+# (examples/param_files/ of gym-kuka-mujoco at a01877d; docs/reproduction.md) independently
+# of profiles.py.
 RELEASED_BUDGET = {
     ("peg_insertion", "inverse_dynamics", "ppo"): 10_000_000,
     ("peg_insertion", "impedance", "ppo"): 500_000,

@@ -1,4 +1,4 @@
-"""The pushing task (SPEC 4.3): scene, start, block physics, observation, reward, metric."""
+"""The pushing task: scene, start, block physics, observation, reward, metric."""
 
 import json
 from pathlib import Path

@@ -1,4 +1,4 @@
-"""The PPO and SAC recipes end to end on small budgets (SPEC sections 6, 7, 10)."""
+"""The PPO and SAC recipes end to end on small budgets."""
 
 import csv
 import importlib.util

@@ -80,7 +80,7 @@ def test_every_run_is_accounted_for():
     for run in committed.values():
         summary = json.loads((run.path / "summary.json").read_text())
         assert summary["stop_reason"] in ("criterion", "budget"), run.name
-        # SAC's first pass (the README's study rule) ends at 150k, the second at 500k
+        # SAC's first pass (the results page's "How it was run") ends at 150k, the second at 500k
         budgets = {STUDY_FRAMES[run.algorithm], STUDY_FIRST_PASS.get(run.algorithm)} - {None}
         assert summary["total_frames"] in budgets, run.name
         if summary["stop_reason"] == "budget":

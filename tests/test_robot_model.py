@@ -1,4 +1,4 @@
-"""The iiwa 14 model matches the published parameters (SPEC section 2)."""
+"""The iiwa 14 model matches the published parameters (docs/design.md, "The robot model")."""
 
 import mujoco
 import numpy as np
@@ -46,7 +46,8 @@ def test_limits_damping_and_actuators():
 
 
 def test_forward_kinematics_checkpoints():
-    """Tool sites sit where SPEC section 2 says, to 1 mm (the spec quotes 1 mm digits)."""
+    """Tool sites sit at the published zero-configuration positions, to 1 mm (the digits
+    they are given to)."""
     peg = robot_model("peg", gravity=False)
     hammer = robot_model("hammer", gravity=False)
     np.testing.assert_allclose(site_at(peg, np.zeros(7), "peg_tip"), [0.2, 0, 2.42], atol=1e-3)

@@ -1,4 +1,4 @@
-"""Per-algorithm defaults of the action spaces (SPEC section 5) and the reward scale.
+"""Per-algorithm defaults of the action spaces (the action bounds) and the reward scale.
 
 The released code gave each controller an unnormalised Box in policy units: PPO's
 Gaussian (std 1 at the start) explored in these units and was clipped to the Box; SAC

@@ -83,8 +83,8 @@ def make_env(
 
 def make_training_env(cfg: dict, algorithm: str, seeds: list[int] | None = None) -> TransformedEnv:
     """The env a recipe trains on: `make_env` with the algorithm's controller defaults
-    (SPEC section 5) under `cfg["controller_settings"]`, plus the episode return
-    (`RewardSum`) and, if `cfg["obs_norm"]`, running observation normalisation. With
+    (`defaults.controller_defaults`) under `cfg["controller_settings"]`, plus the episode
+    return (`RewardSum`) and, if `cfg["obs_norm"]`, running observation normalisation. With
     several `seeds` (default: [cfg["seed"]]) it is one env of len(seeds) blocks of
     `cfg["num_envs"]` worlds, block k (agent k's) seeded seeds[k]."""
     seeds = [cfg["seed"]] if seeds is None else list(seeds)

@@ -1,4 +1,4 @@
-"""The measurement (SPEC section 7): environment steps to the success criterion.
+"""The measurement: environment steps to the success criterion.
 
 Steps are policy steps (10 Hz) summed over envs. An episode's score is the task metric
 at its last step; the rolling score is the mean over the most recent `window` completed

@@ -23,7 +23,7 @@ from torchrl_actionspaces.algorithms.ensemble import agent_slice, stack_agents
 from torchrl_actionspaces.algorithms.ppo import PPOAgents, make_ppo_actor_critic
 from torchrl_actionspaces.algorithms.sac import SACAgents, make_sac_networks, squashed_sample
 from torchrl_actionspaces.defaults import ALGORITHMS
-from torchrl_actionspaces.errors import MissingInputError
+from torchrl_actionspaces.errors import InputError, MissingInputError
 from torchrl_actionspaces.make import make_training_env
 from torchrl_actionspaces.runs import UnsafeCheckpointError, load_checkpoint
 
@@ -51,7 +51,7 @@ class Policy:
 
     def __init__(self, algorithm: str, agents: PPOAgents | SACAgents, env: TransformedEnv):
         if algorithm not in ALGORITHMS:
-            raise ValueError(f"unknown algorithm {algorithm!r}; valid: {', '.join(ALGORITHMS)}")
+            raise InputError(f"unknown algorithm {algorithm!r}; valid: {', '.join(ALGORITHMS)}")
         if agents.num_agents != 1:
             raise ValueError(f"a Policy is one agent's, got {agents.num_agents}")
         self.algorithm, self.agents = algorithm, agents

@@ -25,6 +25,8 @@ import weakref
 import mujoco
 import numpy as np
 
+from torchrl_actionspaces.errors import InputError
+
 HEADLESS_BACKENDS = ("egl", "osmesa")
 # shared library looked up, and what provides it on Debian / Ubuntu
 SYSTEM_LIBRARIES = {
@@ -121,7 +123,7 @@ class SceneRenderer:
     def __call__(self, data: mujoco.MjData, camera: str, height: int, width: int) -> np.ndarray:
         """The frame of `data` seen from the model's camera named `camera`."""
         if camera not in self.cameras:
-            raise ValueError(f"unknown camera {camera!r}; valid cameras: {', '.join(self.cameras)}")
+            raise InputError(f"unknown camera {camera!r}; valid cameras: {', '.join(self.cameras)}")
         renderer = self._renderer(height, width)
         renderer.update_scene(data, camera=camera)
         return renderer.render()
@@ -129,7 +131,7 @@ class SceneRenderer:
     def _renderer(self, height: int, width: int) -> mujoco.Renderer:
         for name, value in (("height", height), ("width", width)):
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+                raise InputError(f"{name} must be a positive integer, got {value!r}")
         renderer = self._renderers.get((height, width))
         if renderer is not None:
             return renderer

@@ -65,9 +65,10 @@ EXTRA_CONTROLLERS = ("osc", "variable_impedance")
 RESERVED_KEYS = ("task", "controller", "seed", "seeds", "total_frames", "output_dir", "resume")
 STOP_GRACE_S = 60.0  # how long a stopped run may take to checkpoint before it is killed
 STUDY_FRAMES = {"ppo": 1_000_000, "sac": 500_000}  # the study's budgets per seed
-STUDY_PROFILE = "released"  # the study's headline profile (README, "The study's rule")
-# SAC reaches its budget in two passes (README, "The study's rule"): every cell to this
-# many steps per seed, then the cells with a seed short of the criterion on to 500k
+# The study's rule (docs/results/README.md, "How it was run"): its headline profile, and
+# SAC's two passes to its budget: every cell to this many steps per seed, then the cells
+# with a seed short of the criterion on to 500k.
+STUDY_PROFILE = "released"
 STUDY_FIRST_PASS = {"sac": 150_000}
 
 

@@ -144,14 +144,14 @@ class ArmTaskEnv(EnvBase):
             )
         if episode_substeps is not None:
             if not isinstance(episode_substeps, int) or episode_substeps < 1:
-                raise ValueError(
+                raise InputError(
                     f"episode_substeps must be a positive integer, got {episode_substeps!r}"
                 )
             self.episode_substeps = episode_substeps
         limit = TORQUE_LIMIT_NM if torque_limit_nm is None else torque_limit_nm
         limit = np.broadcast_to(np.asarray(limit, dtype=np.float64), (NUM_JOINTS,)).copy()
         if not (np.isfinite(limit).all() and (limit > 0).all()):
-            raise ValueError(f"torque_limit_nm must be positive and finite, got {torque_limit_nm}")
+            raise InputError(f"torque_limit_nm must be positive and finite, got {torque_limit_nm}")
         if reward_aggregation not in REWARD_AGGREGATIONS:
             raise InputError(
                 f"unknown reward_aggregation {reward_aggregation!r}; valid: "
@@ -160,7 +160,7 @@ class ArmTaskEnv(EnvBase):
         friction = {"robot": robot_friction, "tool": tool_friction, "scene": scene_friction}
         for part, value in friction.items():
             if value is not None and not value >= 0:
-                raise ValueError(f"{part}_friction must be non-negative, got {value}")
+                raise InputError(f"{part}_friction must be non-negative, got {value}")
         super().__init__(device=_usable_device(device), batch_size=torch.Size([num_envs]))
         self.num_envs = num_envs
         self.physics_steps_per_substep = physics_steps_per_substep
@@ -332,7 +332,7 @@ class ArmTaskEnv(EnvBase):
         scene), as uint8 RGB pixels (height, width, 3). Needs offscreen OpenGL (EGL or
         OSMesa, see `torchrl_actionspaces.render`); training does not."""
         if not 0 <= index < self.num_envs:
-            raise ValueError(f"index must be in [0, {self.num_envs}), got {index}")
+            raise InputError(f"index must be in [0, {self.num_envs}), got {index}")
         if self.__dict__.get("_scene_renderer") is None:
             self.__dict__["_scene_renderer"] = SceneRenderer(self.model)
         renderer = self.__dict__["_scene_renderer"]
@@ -492,7 +492,7 @@ class ArmTaskEnv(EnvBase):
     def _set_seed(self, seed: int | Sequence[int] | None) -> None:
         seeds = list(seed) if isinstance(seed, Sequence) else [seed]
         if not seeds or self.num_envs % len(seeds):
-            raise ValueError(
+            raise InputError(
                 f"{len(seeds)} seeds cannot split {self.num_envs} worlds into equal blocks"
             )
         self._rngs = [np.random.default_rng(s) for s in seeds]

@@ -1,4 +1,4 @@
-"""Hammering (SPEC 4.2): drive a nail with 20 N of static friction 10 cm into a block.
+"""Hammering: drive a nail with 20 N of static friction 10 cm into a block.
 
 Gravity off; 3 s episodes (300 substeps, 30 policy steps); deterministic start
 q = (0, -0.5, 0, -2, 0, 0, 0) with the hammer face about 14 cm above the nail head.
@@ -25,6 +25,7 @@ import mujoco
 import numpy as np
 
 from torchrl_actionspaces.envs.base import ArmTaskEnv
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.robot import NUM_JOINTS
 from torchrl_actionspaces.rotations import rotvec_aligning
 
@@ -62,7 +63,7 @@ class HammerEnv(ArmTaskEnv):
         **kwargs,
     ) -> None:
         if observation not in OBSERVATIONS:
-            raise ValueError(
+            raise InputError(
                 f"unknown observation {observation!r}; valid: {', '.join(OBSERVATIONS)}"
             )
         self.observation = observation
@@ -74,7 +75,7 @@ class HammerEnv(ArmTaskEnv):
         }
         for name, value in self._solimp.items():
             if len(value) != 3 or not all(0 < v <= 1 for v in value[:2]) or not value[2] > 0:
-                raise ValueError(
+                raise InputError(
                     f"{name} must be (d0, dwidth, width) with d0, dwidth in (0, 1] and "
                     f"width > 0, got {value}"
                 )

@@ -1,4 +1,4 @@
-"""Peg insertion (SPEC 4.1): put the peg to the bottom of a 50 mm deep hole.
+"""Peg insertion: put the peg to the bottom of a 50 mm deep hole.
 
 Gravity off; 2 s episodes (200 substeps, 20 policy steps).
 
@@ -270,7 +270,7 @@ class PegInsertionEnv(ArmTaskEnv):
         self.observation_frame = observation_frame
         self.observation_size = 29 if self.observe_joints else 15
         if len(reward_weights) != 2:
-            raise ValueError(f"reward_weights takes 2 numbers, got {reward_weights}")
+            raise InputError(f"reward_weights takes 2 numbers, got {reward_weights}")
         self.reward_weights = tuple(float(w) for w in reward_weights)
         super().__init__(num_envs, **kwargs)
 

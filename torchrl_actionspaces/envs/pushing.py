@@ -1,4 +1,4 @@
-"""Pushing (SPEC 4.3): push a block standing on a table onto a target pose.
+"""Pushing: push a block standing on a table onto a target pose.
 
 Gravity on; 2 s episodes (200 substeps, 20 policy steps); deterministic start
 q = (-0.3964, 0.9037, 0.2983, -1.3277, 0.3214, 1.0627, -0.3716), zero velocity, the
@@ -31,6 +31,7 @@ import numba
 import numpy as np
 
 from torchrl_actionspaces.envs.base import OBS_JOINT_SCALE, ArmTaskEnv
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.robot import NUM_JOINTS
 from torchrl_actionspaces.rotations import log_relative, relative_rotvec
 
@@ -109,18 +110,18 @@ class PushingEnv(ArmTaskEnv):
         **kwargs,
     ) -> None:
         if observation not in OBSERVATIONS:
-            raise ValueError(
+            raise InputError(
                 f"unknown observation {observation!r}; valid: {', '.join(OBSERVATIONS)}"
             )
         if orientation_penalty not in ORIENTATION_PENALTIES:
-            raise ValueError(
+            raise InputError(
                 f"unknown orientation_penalty {orientation_penalty!r}; valid: "
                 f"{', '.join(ORIENTATION_PENALTIES)}"
             )
         if len(reward_weights) != 4:
-            raise ValueError(f"reward_weights takes 4 numbers, got {reward_weights}")
+            raise InputError(f"reward_weights takes 4 numbers, got {reward_weights}")
         if block_solimp is not None and len(block_solimp) != 3:
-            raise ValueError(f"block_solimp takes (d0, dwidth, width), got {block_solimp}")
+            raise InputError(f"block_solimp takes (d0, dwidth, width), got {block_solimp}")
         self.observation = observation
         self.observation_size = OBSERVATIONS[observation]
         self.reward_weights = tuple(float(w) for w in reward_weights)

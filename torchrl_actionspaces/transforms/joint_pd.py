@@ -18,6 +18,7 @@ import numba
 import numpy as np
 
 from torchrl_actionspaces.envs.base import clip_and_save
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.robot import JOINT_LIMIT_RAD, NUM_JOINTS
 from torchrl_actionspaces.transforms.base import (
     JointSetpointController,
@@ -71,7 +72,7 @@ class JointPDController(JointSetpointController):
             substeps=substeps,
         )
         if kd_from not in KD_FROM:
-            raise ValueError(f"unknown kd_from {kd_from!r}; valid choices: {', '.join(KD_FROM)}")
+            raise InputError(f"unknown kd_from {kd_from!r}; valid choices: {', '.join(KD_FROM)}")
         self.kd_from = kd_from
         self.gravity_compensation = gravity_compensation
         self._kp = None if kp is None else np.broadcast_to(kp, (NUM_JOINTS,)).astype(float)
