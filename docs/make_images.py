@@ -25,10 +25,9 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from torchrl_actionspaces import TASKS, make_env
-from torchrl_actionspaces.analysis import CONTROLLER_LABELS, TASK_LABELS
-from torchrl_actionspaces.defaults import ALGORITHMS
 from torchrl_actionspaces.evaluate import evaluate_policy, write_gif, write_video
 from torchrl_actionspaces.policy import load_policies
+from torchrl_actionspaces.registry import ALGORITHMS, controller_label, task_label
 from torchrl_actionspaces.sweep import CONTROLLER_ORDER
 
 IMAGES = Path(__file__).parent / "images"
@@ -123,14 +122,14 @@ def study_videos(
     score over `evaluation` such episodes. A row that `root` cannot rebuild (its
     checkpoints went with another machine) keeps its table row of the existing policies.md
     and its figures."""
-    columns = " | ".join(CONTROLLER_LABELS[c] for c in CONTROLLER_ORDER)
+    columns = " | ".join(controller_label(c) for c in CONTROLLER_ORDER)
     rows = [f"| algorithm, task | {columns} |"]
     rows.append("|---" * (len(CONTROLLER_ORDER) + 1) + "|")
     paths, figures = [], []
     kept = committed_rows(VIDEOS / "policies.md")
     for algorithm in ALGORITHMS:
         for task in TASKS:
-            title, name = f"{algorithm.upper()}, {TASK_LABELS[task]}", f"{algorithm}_{task}"
+            title, name = f"{algorithm.upper()}, {task_label(task)}", f"{algorithm}_{task}"
             runs = [root / algorithm / task / c / f"seed{seed}" for c in CONTROLLER_ORDER]
             summaries = [run / "summary.json" for run in runs]
             if not all(s.exists() and json.loads(s.read_text())["complete"] for s in summaries):
@@ -151,7 +150,7 @@ def study_videos(
                 )
                 panels.append(split_episodes(frames, result["lengths"][:episodes]))
                 scores = result["scores"][:episodes]
-                labels.append([f"{CONTROLLER_LABELS[controller]}  score {s:.2f}" for s in scores])
+                labels.append([f"{controller_label(controller)}  score {s:.2f}" for s in scores])
                 low, high = result["ci95"]
                 cells.append(
                     f"{result['mean_score']:.2f} [{low:.2f}, {high:.2f}] "

@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from torchrl_actionspaces.analysis import CONTROLLER_LABELS
 from torchrl_actionspaces.evaluate import evaluation_env, run_episodes
 from torchrl_actionspaces.policy import LoadedPolicy, load_policies
+from torchrl_actionspaces.registry import controller_label
 from torchrl_actionspaces.sweep import CONTROLLER_ORDER
 
 OUT = Path(__file__).parent / "results" / "study" / "pushing_final_pose.md"
@@ -71,11 +71,11 @@ def main() -> None:
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for controller in CONTROLLER_ORDER:
-        label = CONTROLLER_LABELS[controller]
+        label = controller_label(controller)
         lines += rows(label, args.study / "ppo" / "pushing" / controller)
     if args.ablation is not None:
         for controller in ("impedance", "inverse_dynamics"):
-            label = f"{CONTROLLER_LABELS[controller]}, `push_observation`"
+            label = f"{controller_label(controller)}, `push_observation`"
             lines += rows(
                 label, args.ablation / "push_observation" / "ppo" / "pushing" / controller
             )

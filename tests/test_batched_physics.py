@@ -5,7 +5,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from torchrl_actionspaces.envs import TASKS
+from torchrl_actionspaces.registry import TASKS
 from torchrl_actionspaces.robot import TOOL_SITES
 
 

@@ -240,7 +240,7 @@ def test_every_file_the_page_names_exists(page):
 @pytest.mark.parametrize("page", GUIDES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_every_module_and_symbol_the_page_names_exists(page):
     """`torchrl_actionspaces.x.y` anywhere, and `module.name` in inline code for a module
-    of the package (`defaults.controller_defaults`, `sweep.EXTRA_CONTROLLERS`)."""
+    of the package (`defaults.controller_defaults`, `registry.study_controllers`)."""
     text = page.read_text()
     missing = []
     for dotted in set(re.findall(r"\btorchrl_actionspaces(?:\.[A-Za-z_]\w*)+", text)):

@@ -11,7 +11,7 @@ import torch
 from plant import FreeSpacePlant
 
 from torchrl_actionspaces.config import load_config
-from torchrl_actionspaces.envs import TASKS, HammerEnv, PegInsertionEnv, PushingEnv
+from torchrl_actionspaces.envs import HammerEnv, PegInsertionEnv, PushingEnv
 from torchrl_actionspaces.envs.peg_insertion import site_pose_ik
 from torchrl_actionspaces.envs.pushing import INITIAL_Q, PEG_DOWN
 from torchrl_actionspaces.make import make_env, make_training_env
@@ -21,13 +21,10 @@ from torchrl_actionspaces.profiles import (
     difference_values,
     profile_overrides,
 )
+from torchrl_actionspaces.registry import CONTROLLERS, TASKS
 from torchrl_actionspaces.robot import JOINT_LIMIT_RAD, TORQUE_LIMIT_NM, robot_model, subtree_mass
 from torchrl_actionspaces.rotations import mat_to_rotvec, rotvec_to_mat
-from torchrl_actionspaces.transforms import (
-    CONTROLLERS,
-    InverseDynamicsController,
-    JointPDController,
-)
+from torchrl_actionspaces.transforms import InverseDynamicsController, JointPDController
 
 ROOT = Path(__file__).resolve().parents[1]
 RECIPES = ROOT / "recipes"

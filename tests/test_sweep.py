@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import submitit
 
-from torchrl_actionspaces import episodes, sweep
+from torchrl_actionspaces import episodes, registry, sweep
 from torchrl_actionspaces.analysis import find_runs, make_table, table_markdown
 from torchrl_actionspaces.config import load_config, parse_seeds
 from torchrl_actionspaces.runs import AgentRuns, RunInUseError, lock_run_dir, run_dir_holder
@@ -48,7 +48,7 @@ def test_default_controllers_are_the_papers_four_and_extras_run_when_asked(tmp_p
         assert f"ppo/hammer/{controller}/seeds 0 " in planned
     assert "controller=osc" not in planned and "controller=variable_impedance" not in planned
     specs = sweep.plan(
-        tmp_path, ["hammer"], list(sweep.EXTRA_CONTROLLERS), ["ppo", "sac"], [0], {}, TINY
+        tmp_path, ["hammer"], list(registry.later_controllers()), ["ppo", "sac"], [0], {}, TINY
     )
     assert [s.name for s in specs] == [
         "ppo/hammer/osc/seeds 0",

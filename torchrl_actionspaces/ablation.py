@@ -26,11 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
+from torchrl_actionspaces import registry
 from torchrl_actionspaces.analysis import (
-    CONTROLLER_LABELS,
     GRID_POINTS,
-    TASK_LABELS,
-    TASK_ORDER,
     RunResult,
     curve_band,
     find_runs,
@@ -39,9 +37,9 @@ from torchrl_actionspaces.analysis import (
 )
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.config import parse_seeds
-from torchrl_actionspaces.defaults import ALGORITHMS
 from torchrl_actionspaces.errors import InputError, MissingInputError
-from torchrl_actionspaces.sweep import CONTROLLER_ORDER, EXTRA_CONTROLLERS, parse_frames, parse_list
+from torchrl_actionspaces.registry import ALGORITHMS, controller_label, task_label
+from torchrl_actionspaces.sweep import parse_frames, parse_list
 
 
 def load_settings(
@@ -99,9 +97,9 @@ def cells(settings: dict[str, list[RunResult]]) -> list[tuple[str, str, list[str
     runs = [run for group in settings.values() for run in group]
     out = []
     for algorithm in ALGORITHMS:
-        for task in TASK_ORDER:
+        for task in registry.task_order():
             present = {r.controller for r in runs if (r.algorithm, r.task) == (algorithm, task)}
-            controllers = [c for c in CONTROLLER_ORDER + EXTRA_CONTROLLERS if c in present]
+            controllers = [c for c in registry.controller_order() if c in present]
             if controllers:
                 out.append((algorithm, task, controllers))
     return out
@@ -114,10 +112,8 @@ def table_markdown(settings: dict[str, list[RunResult]]) -> str:
         "",
     ]
     for algorithm, task, controllers in cells(settings):
-        lines += [f"### {algorithm.upper()}, {TASK_LABELS[task]}", ""]
-        lines.append(
-            "| setting | " + " | ".join(CONTROLLER_LABELS.get(c, c) for c in controllers) + " |"
-        )
+        lines += [f"### {algorithm.upper()}, {task_label(task)}", ""]
+        lines.append("| setting | " + " | ".join(controller_label(c) for c in controllers) + " |")
         lines.append("|---" * (len(controllers) + 1) + "|")
         for name, runs in settings.items():
             row = []
@@ -152,8 +148,8 @@ def plot(settings: dict[str, list[RunResult]], out: Path) -> list[Path]:
             ax.plot(grid / 1e6, median, color=colors[name], label=name, lw=1.2)
             ax.fill_between(grid / 1e6, low, high, color=colors[name], alpha=0.15, lw=0)
         ax.axhline(0.8, color="0.5", lw=0.6, ls="--")
-        label = CONTROLLER_LABELS.get(controller, controller)
-        ax.set_title(f"{algorithm.upper()} {TASK_LABELS[task]}, {label}", fontsize=8)
+        label = controller_label(controller)
+        ax.set_title(f"{algorithm.upper()} {task_label(task)}, {label}", fontsize=8)
         ax.set_xlabel("environment steps (M)", fontsize=7)
         ax.set_ylim(-0.02, 1.02)
         ax.tick_params(labelsize=7)
@@ -208,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
             extra[name] = find_runs([Path(path)])[0]
         horizons = parse_frames(args.horizon, list(ALGORITHMS))
         seeds = parse_seeds(args.seeds) if args.seeds else None
-        tasks = args.tasks and parse_list(args.tasks, TASK_ORDER, "task")
+        tasks = args.tasks and parse_list(args.tasks, registry.task_order(), "task")
     except InputError as error:
         parser.error(str(error))
     order = args.order and args.order.split(",")

@@ -29,14 +29,11 @@ import numpy as np
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from torchrl_actionspaces.analysis import (  # noqa: E402
-    COLORS,
-    CONTROLLER_LABELS,
-    GRID_POINTS,
-    TASK_LABELS,
-    Cell,
-    Table,
-    save_figure,
+from torchrl_actionspaces.analysis import GRID_POINTS, Cell, Table, save_figure  # noqa: E402
+from torchrl_actionspaces.registry import (  # noqa: E402
+    controller_color,
+    controller_label,
+    task_label,
 )
 
 PI_RESAMPLES = 2_000
@@ -59,7 +56,7 @@ def ordering(table: Table, algorithm: str, task: str) -> str:
             previous = cells[i - 1][1]
             parts.append("<" if previous.interval[1] < cell.interval[0] else "~")
         median = "*" if np.isinf(cell.median) else f"{cell.median / 1e6:.2f}"
-        parts.append(f"{CONTROLLER_LABELS.get(controller, controller)} {median}")
+        parts.append(f"{controller_label(controller)} {median}")
     return " ".join(parts) or "-"
 
 
@@ -115,7 +112,6 @@ def probability_of_improvement(
 def aggregate_markdown(table: Table) -> str:
     """aggregate.md: per algorithm, the ordering per task, the ranks, and the matrix of
     probabilities of improvement; then the runs' cost and unstable episodes."""
-    label = CONTROLLER_LABELS.get
     lines = [
         "# Across tasks",
         "",
@@ -125,9 +121,9 @@ def aggregate_markdown(table: Table) -> str:
     for algorithm in table.algorithms:
         lines += ["", f"## {algorithm.upper()}", "", "Ordering per task (median, millions):", ""]
         for task in table.tasks:
-            lines.append(f"- {TASK_LABELS.get(task, task)}: {ordering(table, algorithm, task)}")
+            lines.append(f"- {task_label(task)}: {ordering(table, algorithm, task)}")
         per_task = {task: ranks(table, algorithm, task) for task in table.tasks}
-        header = ["controller", *(TASK_LABELS.get(t, t) for t in table.tasks), "mean rank"]
+        header = ["controller", *(task_label(t) for t in table.tasks), "mean rank"]
         lines += ["", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         for controller in table.controllers:
             values = [per_task[t].get(controller) for t in table.tasks]
@@ -135,13 +131,13 @@ def aggregate_markdown(table: Table) -> str:
             cells = ["-" if v is None else f"{v:g}" for v in values]
             mean = f"{np.mean(known):.2f}" if known else "-"
             lines.append(
-                f"| {label(controller, controller)} | " + " | ".join(cells) + f" | {mean} |"
+                f"| {controller_label(controller)} | " + " | ".join(cells) + f" | {mean} |"
             )
         lines += [
             "",
             "P(row learns faster than column), mean over tasks [95% stratified bootstrap]:",
             "",
-            "| | " + " | ".join(label(c, c) for c in table.controllers) + " |",
+            "| | " + " | ".join(controller_label(c) for c in table.controllers) + " |",
             "|" + "---|" * (len(table.controllers) + 1),
         ]
         for first in table.controllers:
@@ -157,7 +153,7 @@ def aggregate_markdown(table: Table) -> str:
                     if result is None
                     else f"{result[0]:.2f} [{result[1][0]:.2f}, {result[1][1]:.2f}]"
                 )
-            lines.append(f"| {label(first, first)} | " + " | ".join(cells) + " |")
+            lines.append(f"| {controller_label(first)} | " + " | ".join(cells) + " |")
     lines += ["", "## Runs: cost and unstable episodes", "", accounting_markdown(table)]
     return "\n".join(lines)
 
@@ -190,8 +186,8 @@ def plot_profiles(table: Table, out: Path) -> list[Path]:
                     grid / 1e6,
                     profile_curve(values, grid),
                     where="post",
-                    color=COLORS.get(controller),
-                    label=f"{CONTROLLER_LABELS.get(controller, controller)} ({len(values)})",
+                    color=controller_color(controller),
+                    label=f"{controller_label(controller)} ({len(values)})",
                 )
         ax.set_title(f"{algorithm.upper()}, all tasks")
         ax.set_xlabel("environment steps tau (millions)")

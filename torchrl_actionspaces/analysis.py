@@ -32,34 +32,19 @@ from PIL import Image
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from torchrl_actionspaces import compact, episodes  # noqa: E402
+from torchrl_actionspaces import compact, episodes, registry  # noqa: E402
 from torchrl_actionspaces.cli import run_cli  # noqa: E402
 from torchrl_actionspaces.config import parse_seeds  # noqa: E402
-from torchrl_actionspaces.defaults import ALGORITHMS  # noqa: E402
-from torchrl_actionspaces.envs import TASKS  # noqa: E402
 from torchrl_actionspaces.errors import InputError, MissingInputError  # noqa: E402
 from torchrl_actionspaces.measure import steps_to_criterion  # noqa: E402
-from torchrl_actionspaces.sweep import CONTROLLER_ORDER, EXTRA_CONTROLLERS, parse_list  # noqa: E402
-from torchrl_actionspaces.transforms import CONTROLLERS  # noqa: E402
+from torchrl_actionspaces.registry import (  # noqa: E402
+    ALGORITHMS,
+    controller_color,
+    controller_label,
+    task_label,
+)
+from torchrl_actionspaces.sweep import parse_list  # noqa: E402
 
-CONTROLLER_LABELS = {
-    "impedance": "impedance",
-    "inverse_dynamics": "inverse dynamics",
-    "joint_pd": "joint PD",
-    "torque": "torque",
-    "osc": "OSC",
-    "variable_impedance": "variable impedance",
-}
-TASK_ORDER = ("peg_insertion", "hammer", "pushing")
-TASK_LABELS = {"peg_insertion": "peg insertion", "hammer": "hammering", "pushing": "pushing"}
-COLORS = {
-    "impedance": "C0",
-    "inverse_dynamics": "C1",
-    "joint_pd": "C2",
-    "torque": "C3",
-    "osc": "C4",
-    "variable_impedance": "C5",
-}
 BOOTSTRAP_RESAMPLES = 10_000
 GRID_POINTS = 300
 
@@ -267,8 +252,8 @@ def make_table(
         return [v for v in order if v in values] + sorted(values - set(order))
 
     algorithms = algorithms or found("algorithm", ALGORITHMS)
-    tasks = tasks or found("task", TASK_ORDER)
-    controllers = controllers or found("controller", CONTROLLER_ORDER + EXTRA_CONTROLLERS)
+    tasks = tasks or found("task", registry.task_order())
+    controllers = controllers or found("controller", registry.controller_order())
     seeds = seeds if seeds is not None else sorted({run.seed for run in runs})
     if not (algorithms and tasks and controllers):
         raise InputError("no runs found and none expected")
@@ -329,12 +314,12 @@ def make_table(
 
 
 def row_label(algorithm: str, task: str) -> str:
-    return f"{algorithm.upper()}, {TASK_LABELS.get(task, task)}"
+    return f"{algorithm.upper()}, {task_label(task)}"
 
 
 def table_markdown(table: Table) -> str:
     """table.md: the table, how to read it, and the missing or incomplete runs."""
-    header = [""] + [CONTROLLER_LABELS.get(c, c) for c in table.controllers]
+    header = [""] + [controller_label(c) for c in table.controllers]
     lines = [
         "# Steps to success criterion (millions of environment steps)",
         "",
@@ -368,7 +353,7 @@ def table_latex(table: Table) -> str:
         return text.replace("_", r"\_").replace("∞", r"$\infty$")
 
     columns = "l" + "c" * len(table.controllers)
-    header = " & ".join(["", *(CONTROLLER_LABELS.get(c, c) for c in table.controllers)])
+    header = " & ".join(["", *(controller_label(c) for c in table.controllers)])
     lines = [
         "% Steps to success criterion (millions of environment steps): median over seeds",
         "% [95% bootstrap interval of the median] (number of seeds).",
@@ -487,8 +472,8 @@ def plot_curves(table: Table, out: Path) -> list[Path]:
             if not group:
                 continue
             median, low, high = curve_band(group, grid)
-            color = COLORS.get(controller)
-            label = CONTROLLER_LABELS.get(controller, controller)
+            color = controller_color(controller)
+            label = controller_label(controller)
             ax.plot(grid / 1e6, median, color=color, label=label)
             ax.fill_between(grid / 1e6, low, high, color=color, alpha=0.25, lw=0)
     legend = {}  # label -> line, over all panels
@@ -567,8 +552,9 @@ def main(argv: list[str] | None = None) -> int:
             args.run_dirs,
             args.out,
             args.algorithms and parse_list(args.algorithms, ALGORITHMS, "algorithm"),
-            args.tasks and parse_list(args.tasks, tuple(TASKS), "task"),
-            args.controllers and parse_list(args.controllers, tuple(CONTROLLERS), "controller"),
+            args.tasks and parse_list(args.tasks, tuple(registry.TASKS), "task"),
+            args.controllers
+            and parse_list(args.controllers, tuple(registry.CONTROLLERS), "controller"),
             parse_seeds(args.seeds) if args.seeds else None,
             args.bootstrap_seed,
             figures=not args.no_figures,

@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 
 from torchrl_actionspaces.analysis import (
-    CONTROLLER_LABELS,
     Cell,
     Table,
     find_runs,
@@ -28,6 +27,7 @@ from torchrl_actionspaces.analysis import (
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.profiles import CORRECTIONS
+from torchrl_actionspaces.registry import controller_label
 
 WINDOWS = (100, 500)
 EVERY_CELL = ("window_500",)  # corrections that change the measurement, not the cell
@@ -63,7 +63,7 @@ def beside_markdown(first: Table, second: dict[int, Table]) -> str:
         if not cell.values:
             continue
         old = first.cells.get((algorithm, task, controller), Cell())
-        label = f"{row_label(algorithm, task)}, {CONTROLLER_LABELS.get(controller, controller)}"
+        label = f"{row_label(algorithm, task)}, {controller_label(controller)}"
         row = [label, changes(algorithm, task, controller, old, cell), old.text(), reached(old)]
         for window in WINDOWS:
             new = second[window].cells[algorithm, task, controller]

@@ -46,15 +46,20 @@ import torch
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import step_mdp
 
-from torchrl_actionspaces import CONTROLLERS, TASKS
-from torchrl_actionspaces.analysis import CONTROLLER_LABELS, TASK_LABELS
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.config import load_config
-from torchrl_actionspaces.defaults import ALGORITHMS, controller_defaults, default_reward_scale
+from torchrl_actionspaces.defaults import controller_defaults, default_reward_scale
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.make import make_training_env
 from torchrl_actionspaces.policy import Policy, single_agent
 from torchrl_actionspaces.profiles import DIFFERENCES, PROFILES
+from torchrl_actionspaces.registry import (
+    ALGORITHMS,
+    CONTROLLERS,
+    TASKS,
+    controller_label,
+    task_label,
+)
 from torchrl_actionspaces.robot import TOOL_SITES
 from torchrl_actionspaces.runs import seed_everything
 from torchrl_actionspaces.sweep import CONTROLLER_ORDER, RECIPES, parse_list
@@ -227,7 +232,7 @@ def markdown(rows: Sequence[Exploration]) -> str:
         groups.setdefault((row.algorithm, row.task), []).append(row)
     for (algorithm, task), group in groups.items():
         lag = algorithm == "ppo"
-        title = f"{algorithm.upper()}, {TASK_LABELS.get(task, task)}"
+        title = f"{algorithm.upper()}, {task_label(task)}"
         lines += [
             "",
             f"### {title} ({group[0].episodes} episodes)",
@@ -238,7 +243,7 @@ def markdown(rows: Sequence[Exploration]) -> str:
         ]
         for r in group:
             cells = [
-                CONTROLLER_LABELS.get(r.controller, r.controller),
+                controller_label(r.controller),
                 r.profile,
                 f"{r.clipped:.2f}",
                 f"{r.tool_step_mm:.1f}",

@@ -1,5 +1,6 @@
 """Gymnasium interface to the same tasks and controllers, for stable-baselines3, cleanrl
-and other gymnasium tools. Importing this module registers one id per cell:
+and other gymnasium tools. Importing this module registers one id per cell of the
+registry (`register_cells` again after registering a task or controller at run time):
 
     import gymnasium, torchrl_actionspaces.gymnasium_envs
     env = gymnasium.make("torchrl_actionspaces/Hammer-Impedance-v0")
@@ -19,25 +20,16 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from torchrl_actionspaces.envs import TASKS
+from torchrl_actionspaces import registry
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.make import make_env
-from torchrl_actionspaces.transforms import CONTROLLERS
-
-TASK_NAMES = {"peg_insertion": "PegInsertion", "hammer": "Hammer", "pushing": "Pushing"}
-CONTROLLER_NAMES = {
-    "torque": "Torque",
-    "joint_pd": "JointPD",
-    "inverse_dynamics": "InverseDynamics",
-    "impedance": "Impedance",
-    "osc": "OSC",
-    "variable_impedance": "VariableImpedance",
-}
 
 
 def env_id(task: str, controller: str) -> str:
-    """The registered id of a cell, e.g. torchrl_actionspaces/Hammer-Impedance-v0."""
-    return f"torchrl_actionspaces/{TASK_NAMES[task]}-{CONTROLLER_NAMES[controller]}-v0"
+    """The registered id of a cell, e.g. torchrl_actionspaces/Hammer-Impedance-v0 (the
+    registry entries' `gym_name`s)."""
+    names = registry.task(task).gym_name, registry.controller(controller).gym_name
+    return "torchrl_actionspaces/{}-{}-v0".format(*names)
 
 
 class ActionSpaceEnv(gymnasium.Env):
@@ -105,12 +97,21 @@ class ActionSpaceEnv(gymnasium.Env):
         self.base.close(raise_if_closed=False)
 
 
-for _task in TASKS:
-    for _controller in CONTROLLERS:
-        if env_id(_task, _controller) not in gymnasium.registry:
-            gymnasium.register(
-                env_id(_task, _controller),
-                entry_point=ActionSpaceEnv,
-                kwargs={"task": _task, "controller": _controller},
-                disable_env_checker=False,
-            )
+def register_cells() -> list[str]:
+    """Register the id of every task x controller of the registry not registered yet;
+    returns the new ids."""
+    new = []
+    for task in registry.TASKS:
+        for controller in registry.CONTROLLERS:
+            if env_id(task, controller) not in gymnasium.registry:
+                gymnasium.register(
+                    env_id(task, controller),
+                    entry_point=ActionSpaceEnv,
+                    kwargs={"task": task, "controller": controller},
+                    disable_env_checker=False,
+                )
+                new.append(env_id(task, controller))
+    return new
+
+
+register_cells()

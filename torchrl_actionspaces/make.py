@@ -10,10 +10,9 @@ from torchrl.collectors import Collector, MultiAsyncCollector
 from torchrl.envs import RewardSum, TransformedEnv, VecNormV2
 from torchrl.weight_update import SharedMemWeightSyncScheme
 
+from torchrl_actionspaces import registry
 from torchrl_actionspaces.defaults import controller_defaults
-from torchrl_actionspaces.envs import TASKS
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.transforms import CONTROLLERS
 
 
 def _keywords(cls: type) -> set[str]:
@@ -49,14 +48,9 @@ def make_env(
     `bound=1.0`, `mass_scale=1.1`). Unknown names, and settings a controller cannot take,
     raise InputError (a ValueError) listing the valid ones.
     """
-    if task not in TASKS:
-        raise InputError(f"unknown task {task!r}; valid tasks: {', '.join(TASKS)}")
-    if controller not in CONTROLLERS:
-        raise InputError(
-            f"unknown controller {controller!r}; valid controllers: {', '.join(CONTROLLERS)}"
-        )
+    env_cls = registry.task(task).env
+    ctrl_cls = registry.controller(controller).transform
     settings = {**controller_defaults(controller, algorithm), **settings}
-    env_cls, ctrl_cls = TASKS[task], CONTROLLERS[controller]
     env_keys = _keywords(env_cls) - {"seed", "device"}
     ctrl_keys = _keywords(ctrl_cls)
     unknown = set(settings) - env_keys - ctrl_keys

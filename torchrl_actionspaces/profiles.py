@@ -43,6 +43,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
+from torchrl_actionspaces import registry
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.robot import JOINT_LIMIT_RAD
 
@@ -91,12 +92,6 @@ RELEASED_BUDGETS = {
 }
 DEFAULT_BUDGETS = {"ppo": 1_000_000, "sac": 250_000}
 
-# Sliding friction (robot, tool, scene geoms) of the released scenes; None keeps ours.
-RELEASED_FRICTION = {
-    "hammer": (0.6, 0.6, 0.6),  # the collision class of full_hammer_experiment_no_gravity
-    "peg_insertion": (0.2, 0.3, 0.2),  # the collision class; the peg tip geom 0.3
-    "pushing": (0.6, 0.3, None),  # robot class 0.6, peg tip 0.3; table and block 0.2 in both
-}
 RELEASED_CLEARANCE_M = 0.013865 - 0.006725  # hole 25's apothem minus the peg radius
 
 
@@ -136,22 +131,30 @@ def _torque_limit(task: str, controller: str, algorithm: str):
 
 
 def _contact_friction(task: str, controller: str, algorithm: str):
+    """The released scene's friction of the task (`registry.Task.released_friction`)."""
+    friction = registry.task(task).released_friction
+    if friction is None:
+        raise InputError(
+            f"task {task!r} has no released settings (its registry entry's "
+            "released_friction): profile=released and profile=reproduction need them"
+        )
     parts = ("robot_friction", "tool_friction", "scene_friction")
-    released = dict(zip(parts, RELEASED_FRICTION[task], strict=True))
+    released = dict(zip(parts, friction, strict=True))
     released = {f"env_settings.{k}": v for k, v in released.items() if v is not None}
     return dict.fromkeys(released), released
 
 
-def _inverse_dynamics_form(task: str, controller: str, algorithm: str):
-    if controller not in ("inverse_dynamics", "impedance"):
-        return None
-    return _both("controller_settings.inverse_dynamics_form", "discrete", "continuous")
+def _controller_setting(key: str, paper: Any) -> Callable:
+    """A row of one controller setting, for the controllers whose registry entry gives
+    the released code's value of it (`registry.Controller.released`)."""
 
+    def values(task: str, controller: str, algorithm: str):
+        released = registry.controller(controller).released
+        if key not in released:
+            return None
+        return _both(f"controller_settings.{key}", paper, released[key])
 
-def _pd_damping(task: str, controller: str, algorithm: str):
-    if controller != "joint_pd":
-        return None
-    return _both("controller_settings.kd_from", "scaled", "unscaled")
+    return values
 
 
 def _hammer(key: str, paper: Any, released: Any) -> Callable:
@@ -224,14 +227,14 @@ DIFFERENCES: dict[str, Difference] = {
         "discrete-time (H + dt D) qdd + C + G + D qdot, exact under Euler",
         "continuous-time mj_inverse H qdd + C + G + D qdot (joint 7 gets about 27%)",
         "controllers/inverse_dynamics_controller.py:109-111, impedance_controller_v2.py",
-        _inverse_dynamics_form,
+        _controller_setting("inverse_dynamics_form", "discrete"),
     ),
     "pd_damping": Difference(
         "joint PD damping",
         "Kd = min(dt Kp, 2 sqrt(m_s Kp)) = 0.0027 m_s N m s/rad",
         "the same with the per-kg kp = 0.27: 0.0027 N m s/rad on every joint",
         "controllers/pd_controller.py:9-10, 110",
-        _pd_damping,
+        _controller_setting("kd_from", "scaled"),
     ),
     "hammer_episode": Difference(
         "hammering episode",
@@ -492,15 +495,12 @@ def profile_markdown(
 
 def main(argv: list[str]) -> int:
     """`python -m torchrl_actionspaces.profiles released`: what the profile sets in every
-    cell of the study (the paper's four controllers)."""
-    from torchrl_actionspaces.defaults import ALGORITHMS  # here: they import this module
-    from torchrl_actionspaces.envs import TASKS
-    from torchrl_actionspaces.sweep import CONTROLLER_ORDER
-
+    cell of the study (the paper's tasks and controllers)."""
     if len(argv) != 1:
         raise InputError(f"give one profile ({', '.join(PROFILES)})")
     check_profile(argv[0])
-    print(profile_markdown(argv[0], ALGORITHMS, TASKS, CONTROLLER_ORDER), end="")
+    cells = registry.ALGORITHMS, registry.study_tasks(), registry.study_controllers()
+    print(profile_markdown(argv[0], *cells), end="")
     return 0
 
 

@@ -45,22 +45,18 @@ from typing import Any
 
 import submitit
 
-from torchrl_actionspaces import episodes
+from torchrl_actionspaces import episodes, registry
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.compact import compact_published
 from torchrl_actionspaces.config import load_config, parse_seeds, parse_value
-from torchrl_actionspaces.defaults import ALGORITHMS
-from torchrl_actionspaces.envs import TASKS
 from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.registry import ALGORITHMS
 from torchrl_actionspaces.runs import checkpoint_frame_counts, run_dir_holder
-from torchrl_actionspaces.transforms import CONTROLLERS
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
-# The paper's order (its table's columns); the sweep starts the costliest first.
-CONTROLLER_ORDER = ("impedance", "inverse_dynamics", "joint_pd", "torque")
-# Action spaces from later work, outside the paper's study: run when asked for
-# (--controllers), placed after the paper's four.
-EXTRA_CONTROLLERS = ("osc", "variable_impedance")
+# The paper's controllers in its order (its table's columns); the sweep starts the
+# costliest first. The others (registry.later_controllers) run when asked for.
+CONTROLLER_ORDER = registry.study_controllers()
 # Keys the sweep sets itself; an override of one of them would break the layout.
 RESERVED_KEYS = ("task", "controller", "seed", "seeds", "total_frames", "output_dir", "resume")
 STOP_GRACE_S = 60.0  # how long a stopped run may take to checkpoint before it is killed
@@ -580,11 +576,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("overrides", nargs="*", metavar="key=value", help="passed to every run")
     parser.add_argument("--root", type=Path, default=Path("runs/study"), help="run directories")
-    parser.add_argument("--tasks", default=",".join(TASKS))
+    parser.add_argument("--tasks", default=",".join(registry.TASKS))
     parser.add_argument(
         "--controllers",
         default=",".join(CONTROLLER_ORDER),
-        help=f"the paper's four by default; also {', '.join(EXTRA_CONTROLLERS)}",
+        help=f"the paper's four by default; also {', '.join(registry.later_controllers())}",
     )
     parser.add_argument("--algorithms", default=",".join(ALGORITHMS))
     parser.add_argument("--seeds", default="0-4", help='"0,1,2" or "0-4"')
@@ -648,8 +644,8 @@ def main(argv: list[str] | None = None) -> int:
         slurm_extra = parse_slurm_extra(args.slurm_extra) if args.slurm_extra else {}
         specs = plan(
             args.root,
-            parse_list(args.tasks, tuple(TASKS), "task"),
-            parse_list(args.controllers, tuple(CONTROLLERS), "controller"),
+            parse_list(args.tasks, tuple(registry.TASKS), "task"),
+            parse_list(args.controllers, tuple(registry.CONTROLLERS), "controller"),
             algorithms,
             parse_seeds(args.seeds),
             frames,

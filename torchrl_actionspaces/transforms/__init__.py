@@ -1,5 +1,6 @@
 """The action spaces, as TorchRL transforms placed closest to the base env: the paper's
-four, then operational-space control and variable impedance."""
+four, then operational-space control and variable impedance (the controllers by name:
+`registry.CONTROLLERS`)."""
 
 from torchrl_actionspaces.transforms.base import ControllerTransform, RobotState
 from torchrl_actionspaces.transforms.impedance import ImpedanceController
@@ -9,17 +10,7 @@ from torchrl_actionspaces.transforms.osc import OperationalSpaceController
 from torchrl_actionspaces.transforms.torque import TorqueController
 from torchrl_actionspaces.transforms.variable_impedance import VariableImpedanceController
 
-CONTROLLERS: dict[str, type[ControllerTransform]] = {
-    "torque": TorqueController,
-    "joint_pd": JointPDController,
-    "inverse_dynamics": InverseDynamicsController,
-    "impedance": ImpedanceController,
-    "osc": OperationalSpaceController,
-    "variable_impedance": VariableImpedanceController,
-}
-
 __all__ = [
-    "CONTROLLERS",
     "ControllerTransform",
     "ImpedanceController",
     "InverseDynamicsController",
