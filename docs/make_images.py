@@ -28,7 +28,7 @@ from torchrl_actionspaces import TASKS, make_env
 from torchrl_actionspaces.evaluate import evaluate_policy, write_gif, write_video
 from torchrl_actionspaces.policy import load_policies
 from torchrl_actionspaces.registry import ALGORITHMS, controller_label, task_label
-from torchrl_actionspaces.sweep import CONTROLLER_ORDER
+from torchrl_actionspaces.study import CONTROLLER_ORDER
 
 IMAGES = Path(__file__).parent / "images"
 VIDEOS = Path(__file__).parent / "results" / "study" / "videos"

@@ -33,8 +33,9 @@ import torch
 
 from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.make import make_training_env
+from torchrl_actionspaces.recipes import config_path
 
-RECIPE = Path(__file__).resolve().parents[1] / "recipes" / "ppo.yaml"
+RECIPE = config_path("ppo")
 OUT = Path(__file__).parent / "results" / "pushing"
 STEPS = 20  # a 2 s episode
 INITIAL_STD = {"impedance": 1.0, "inverse_dynamics": 0.5, "joint_pd": 1.0, "torque": 20.0}

@@ -23,7 +23,7 @@ import torch
 from torchrl_actionspaces.evaluate import evaluation_env, run_episodes
 from torchrl_actionspaces.policy import LoadedPolicy, load_policies
 from torchrl_actionspaces.registry import controller_label
-from torchrl_actionspaces.sweep import CONTROLLER_ORDER
+from torchrl_actionspaces.study import CONTROLLER_ORDER
 
 OUT = Path(__file__).parent / "results" / "study" / "pushing_final_pose.md"
 SAMPLED = 32

@@ -32,14 +32,14 @@ frames=$(grep -o 'total_frames=[0-9]*' <<<"$line" | cut -d= -f2-)
 seeds=$(grep -o 'seeds=[^ ]*' <<<"$line" | cut -d= -f2-)
 
 # The next seeds to train together and whether they resume ("1,3 true"), or nothing
-# when every seed is complete: the sweep's rule (sweep.seed_state), one group at a time.
+# when every seed is complete: the sweep's rule (study.plan.seed_state), one group at a time.
 next_group() {
     "$python" - "$cell_dir" "$frames" "$seeds" <<'EOF'
 import sys
 from pathlib import Path
 
 from torchrl_actionspaces.config import parse_seeds
-from torchrl_actionspaces.sweep import checkpoint_frames, seed_state
+from torchrl_actionspaces.study.plan import checkpoint_frames, seed_state
 
 cell, frames = Path(sys.argv[1]), int(sys.argv[2])
 groups = {}

@@ -5,7 +5,12 @@ from pathlib import Path
 
 from test_analysis import STEP, learns_after, png_size, write_run
 
-from torchrl_actionspaces.ablation import load_settings, main, readme_command, table_markdown
+from torchrl_actionspaces.analysis.ablation import (
+    load_settings,
+    main,
+    readme_command,
+    table_markdown,
+)
 
 
 def test_table_rows_per_setting_entries_per_seed(tmp_path, capsys):

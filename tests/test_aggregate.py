@@ -3,8 +3,9 @@
 import numpy as np
 from test_analysis import STEP, learns_after, write_run
 
-from torchrl_actionspaces import aggregate
-from torchrl_actionspaces.analysis import find_runs, make_table
+from torchrl_actionspaces.analysis import aggregate
+from torchrl_actionspaces.analysis.results import find_runs
+from torchrl_actionspaces.analysis.tables import make_table
 
 INF = np.inf
 

@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from torchrl_actionspaces import analysis
-from torchrl_actionspaces.analysis import bootstrap_median_interval, find_runs, make_table
+from torchrl_actionspaces.analysis import curves, report, tables
+from torchrl_actionspaces.analysis.results import find_runs
+from torchrl_actionspaces.analysis.tables import bootstrap_median_interval, make_table
 
 STEP = 10_000  # environment steps between episode ends in the synthetic runs
 WINDOW = 10
@@ -115,7 +116,7 @@ def test_missing_and_incomplete_runs_are_reported_not_dropped(tmp_path):
     (broken / "episodes.csv").write_text("end_step,score,return\n")  # no summary, no config
 
     out = tmp_path / "analysis"
-    table = analysis.analyze(
+    table = report.analyze(
         [tmp_path], out, controllers=["impedance", "joint_pd", "torque"], seeds=[0, 1, 2]
     )
     cells = table.cells
@@ -148,7 +149,7 @@ def test_files_written_and_curves_are_a_sensible_image(tmp_path, capsys):
                     )
                     write_run(runs_dir, algorithm, task, controller, seed, scores)
     out = tmp_path / "out"
-    assert analysis.main([str(runs_dir), "--out", str(out)]) == 0
+    assert report.main([str(runs_dir), "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "| SAC, pushing | 0.23 [0.18, 0.28] (2) | not reached within 0.5 (2) |" in printed
     tex = (out / "table.tex").read_text()
@@ -165,7 +166,7 @@ def test_curve_band_is_the_median_and_quartiles_over_seeds(tmp_path):
     write_run(tmp_path, "ppo", "hammer", "impedance", 1, [0.6] * 30)
     runs, _ = find_runs([tmp_path])
     grid = np.array([0.0, 50_000, 100_000, 200_000, 300_000, 400_000])
-    median, low, high = analysis.curve_band(runs, grid)
+    median, low, high = curves.curve_band(runs, grid)
     np.testing.assert_allclose(median[2:5], 0.4)
     np.testing.assert_allclose(low[2:5], 0.3)
     np.testing.assert_allclose(high[2:5], 0.5)
@@ -180,7 +181,7 @@ def test_a_seed_stopped_at_the_criterion_holds_its_last_value(tmp_path):
     write_run(tmp_path, "ppo", "hammer", "impedance", 1, [0.5] * 40)
     runs, _ = find_runs([tmp_path])
     assert [r.steps_to_criterion for r in runs] == [18 * STEP, None]
-    median, _, _ = analysis.curve_band(runs, np.array([300_000.0, 400_000.0]))
+    median, _, _ = curves.curve_band(runs, np.array([300_000.0, 400_000.0]))
     np.testing.assert_allclose(median, 0.75)
 
 
@@ -195,7 +196,7 @@ def test_a_seed_stopped_at_the_criterion_holds_its_value_at_the_crossing(tmp_pat
     assert run.steps_to_criterion == 10 * STEP
     np.testing.assert_allclose(run.rolling()[1], [0.8, 0.7, 0.6])
     grid = np.array([90_000.0, 100_000, 110_000, 120_000, 400_000])
-    median, _, _ = analysis.curve_band([run], grid)
+    median, _, _ = curves.curve_band([run], grid)
     np.testing.assert_allclose(median, [np.nan, 0.8, 0.8, 0.8, 0.8])
 
 
@@ -206,8 +207,8 @@ def test_every_panel_has_an_x_label_and_says_its_range(tmp_path, monkeypatch):
         for task in ("hammer", "pushing"):
             write_run(tmp_path, algorithm, task, "impedance", 0, learns_after(5), budget=budget)
     figures = []
-    monkeypatch.setattr(analysis, "save_figure", lambda fig, paths: figures.append(fig))
-    analysis.plot_curves(make_table(find_runs([tmp_path])[0]), tmp_path)
+    monkeypatch.setattr(curves, "save_figure", lambda fig, paths: figures.append(fig))
+    curves.plot_curves(make_table(find_runs([tmp_path])[0]), tmp_path)
     (fig,) = figures
     assert [ax.get_title() for ax in fig.axes] == [
         "PPO, hammering: 0-1M steps",
@@ -220,7 +221,7 @@ def test_every_panel_has_an_x_label_and_says_its_range(tmp_path, monkeypatch):
 
 def test_nothing_found_is_an_error(tmp_path):
     with pytest.raises(SystemExit):
-        analysis.main([str(tmp_path), "--out", str(tmp_path / "out")])
+        report.main([str(tmp_path), "--out", str(tmp_path / "out")])
 
 
 def test_extra_controllers_come_after_the_papers_four(tmp_path):
@@ -231,7 +232,7 @@ def test_extra_controllers_come_after_the_papers_four(tmp_path):
     runs, _ = find_runs([tmp_path])
     table = make_table(runs)
     assert table.controllers == ["impedance", "torque", "osc", "variable_impedance"]
-    header = next(line for line in analysis.table_markdown(table).splitlines() if "|" in line)
+    header = next(line for line in tables.table_markdown(table).splitlines() if "|" in line)
     assert header.index("torque") < header.index("OSC") < header.index("variable impedance")
     assert table.cells["ppo", "hammer", "osc"].median == 130_000
 
@@ -248,7 +249,7 @@ def test_comparison_with_committed_runs(tmp_path):
     study = make_table(
         find_runs([tmp_path / "study"])[0], demo.algorithms, demo.tasks, demo.controllers
     )
-    text = analysis.comparison_markdown(demo, study, tmp_path / "study")
+    text = tables.comparison_markdown(demo, study, tmp_path / "study")
     committed = study.cells["ppo", "hammer", "impedance"].text()
     assert committed.startswith("0.22 [") and committed.endswith("(5)")
     assert f"| ppo/hammer/impedance | 0.38 | {committed} | no |" in text
@@ -272,8 +273,8 @@ def test_figures_are_palette_pngs_and_reproducible(tmp_path):
         return fig
 
     first, second = tmp_path / "a.png", tmp_path / "b.png"
-    analysis.save_figure(figure(), [first])
-    analysis.save_figure(figure(), [second])
+    curves.save_figure(figure(), [first])
+    curves.save_figure(figure(), [second])
     assert first.read_bytes() == second.read_bytes()
     image = Image.open(first)
     assert image.mode == "P" and len(image.getcolors(256)) <= 256
@@ -289,9 +290,9 @@ def test_no_figures_writes_the_tables_only(tmp_path):
     """--no-figures: table.md, table.tex and aggregate.md, the same as with the figures,
     and no PNG or PDF."""
     write_run(tmp_path / "runs", "ppo", "hammer", "impedance", 0, learns_after(10))
-    assert analysis.main([str(tmp_path / "runs"), "--out", str(tmp_path / "with")]) == 0
+    assert report.main([str(tmp_path / "runs"), "--out", str(tmp_path / "with")]) == 0
     argv = [str(tmp_path / "runs"), "--out", str(tmp_path / "without"), "--no-figures"]
-    assert analysis.main(argv) == 0
+    assert report.main(argv) == 0
     assert sorted(p.name for p in (tmp_path / "without").iterdir()) == [
         "aggregate.md", "table.md", "table.tex",
     ]  # fmt: skip

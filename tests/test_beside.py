@@ -5,7 +5,7 @@ committed table is what the committed records give."""
 import json
 from pathlib import Path
 
-from torchrl_actionspaces import beside
+from torchrl_actionspaces.analysis import beside
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"

@@ -8,9 +8,10 @@ import pytest
 import torch
 import yaml
 from tensordict import TensorDict
-from test_recipes import RECIPES, SMALL, recipe
+from test_recipes import RECIPES, SCRIPTS, SMALL, recipe
 
-from torchrl_actionspaces import analysis, make_env
+from torchrl_actionspaces import make_env
+from torchrl_actionspaces.analysis import report
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.errors import InputError
 
@@ -130,29 +131,29 @@ def test_analysis_reports_a_crash_as_a_crash(tmp_path, monkeypatch):
     """A ValueError from deep inside the analysis (here the plotting) is not turned into a
     usage error: it propagates, where a missing run directory exits 2."""
     with pytest.raises(SystemExit) as exit_info:
-        analysis.main([str(tmp_path / "missing"), "--out", str(tmp_path / "out")])
+        report.main([str(tmp_path / "missing"), "--out", str(tmp_path / "out")])
     assert exit_info.value.code == 2
 
     def broken_plot(table, out):
         raise ValueError("matplotlib: bad figure")
 
-    monkeypatch.setattr(analysis, "plot_curves", broken_plot)
-    monkeypatch.setattr(analysis, "make_table", lambda *args, **kwargs: None)
-    monkeypatch.setattr(analysis, "table_markdown", lambda table: "")
-    monkeypatch.setattr(analysis, "table_latex", lambda table: "")
+    monkeypatch.setattr(report, "plot_curves", broken_plot)
+    monkeypatch.setattr(report, "make_table", lambda *args, **kwargs: None)
+    monkeypatch.setattr(report, "table_markdown", lambda table: "")
+    monkeypatch.setattr(report, "table_latex", lambda table: "")
     with pytest.raises(ValueError, match="bad figure"):
-        analysis.main([str(tmp_path), "--out", str(tmp_path / "out")])
+        report.main([str(tmp_path), "--out", str(tmp_path / "out")])
 
 
 @pytest.mark.parametrize(
     ("command", "last_line"),
     [
         (
-            [str(RECIPES / "ppo.py"), "lr=fast"],
+            [str(SCRIPTS / "ppo.py"), "lr=fast"],
             "ppo.py: error: config key 'lr' takes a float, got 'fast' (str)",
         ),
         (
-            [str(RECIPES / "sac.py"), "total_frames=-5"],
+            [str(SCRIPTS / "sac.py"), "total_frames=-5"],
             "sac.py: error: total_frames must be positive, got -5",
         ),
         (

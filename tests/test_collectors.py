@@ -9,7 +9,7 @@ import time
 
 import pytest
 import torch
-from test_recipes import RECIPES, run
+from test_recipes import RECIPES, SCRIPTS, run
 
 from torchrl_actionspaces import make
 from torchrl_actionspaces.algorithms.ensemble import AgentGenerators
@@ -113,7 +113,7 @@ def failing_in_workers(cfg, algorithm, seeds=None):
     return build_env(cfg, algorithm, seeds)
 
 make.make_training_env = failing_in_workers
-runpy.run_path({str(RECIPES / "ppo.py")!r}, run_name="__main__")
+runpy.run_path({str(SCRIPTS / "ppo.py")!r}, run_name="__main__")
 """
 
 

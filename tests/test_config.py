@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 
 from torchrl_actionspaces.config import load_config, parse_value
+from torchrl_actionspaces.recipes import RECIPES
 
 ROOT = Path(__file__).resolve().parents[1]
-RECIPES = ROOT / "recipes"
 
 
 @pytest.mark.parametrize(

@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.exploration import (
+from torchrl_actionspaces.analysis.exploration import (
     cell_config,
     critic_lag_steps,
     explore,
     explore_cell,
     main,
 )
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.make import make_training_env
 
 

@@ -21,13 +21,13 @@ from torchrl_actionspaces.profiles import (
     difference_values,
     profile_overrides,
 )
+from torchrl_actionspaces.recipes import RECIPES
 from torchrl_actionspaces.registry import CONTROLLERS, TASKS
 from torchrl_actionspaces.robot import JOINT_LIMIT_RAD, TORQUE_LIMIT_NM, robot_model, subtree_mass
 from torchrl_actionspaces.rotations import mat_to_rotvec, rotvec_to_mat
 from torchrl_actionspaces.transforms import InverseDynamicsController, JointPDController
 
 ROOT = Path(__file__).resolve().parents[1]
-RECIPES = ROOT / "recipes"
 CELLS = [(t, c, a) for t in TASKS for c in CONTROLLERS for a in ("ppo", "sac")]
 Q_NOMINAL = np.array([0.0, 0.6, 0.0, -1.5, 0.0, 0.8, 0.0])
 DT = 0.01
@@ -234,14 +234,11 @@ def test_readme_table_names_every_row():
 
 def test_run_config_records_the_resolved_values(tmp_path):
     """A recipe run with profile=released writes the resolved settings to config.yaml."""
-    import importlib.util
-
     import yaml
 
-    spec = importlib.util.spec_from_file_location("recipe_ppo", RECIPES / "ppo.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    module.main(
+    from torchrl_actionspaces.recipes import ppo
+
+    ppo.main(
         [
             "task=hammer",
             "controller=joint_pd",
@@ -262,7 +259,7 @@ def test_run_config_records_the_resolved_values(tmp_path):
 
 
 def test_sweep_passes_the_profile_to_every_run(tmp_path):
-    from torchrl_actionspaces.sweep import plan
+    from torchrl_actionspaces.study.plan import plan
 
     specs = plan(tmp_path, ["hammer"], ["joint_pd"], ["ppo", "sac"], [0], {}, ["profile=released"])
     assert all("profile=released" in spec.command(resume=None) for spec in specs)

@@ -1,7 +1,7 @@
 """The PPO and SAC recipes end to end on small budgets."""
 
 import csv
-import importlib.util
+import importlib
 import json
 import struct
 from pathlib import Path
@@ -11,13 +11,15 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from torchrl_actionspaces import sweep
-from torchrl_actionspaces.analysis import find_runs, make_table
+from torchrl_actionspaces.analysis.results import find_runs
+from torchrl_actionspaces.analysis.tables import make_table
 from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.portable import portable_in_force
+from torchrl_actionspaces.recipes import RECIPES
 from torchrl_actionspaces.runs import AgentRuns, cpu_info
+from torchrl_actionspaces.study.plan import seed_state
 
-RECIPES = Path(__file__).resolve().parents[1] / "recipes"
+SCRIPTS = Path(__file__).resolve().parents[1] / "recipes"  # the wrappers users run
 SMALL = {
     "ppo": ["num_envs=4", "frames_per_batch=1024", "progress=false"],
     "sac": ["learning_starts=100", "progress=false", "window=10", "compile=false"],
@@ -25,10 +27,8 @@ SMALL = {
 
 
 def recipe(name: str):
-    spec = importlib.util.spec_from_file_location(f"recipe_{name}", RECIPES / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    """The recipe module (its `main(argv)`)."""
+    return importlib.import_module(f"torchrl_actionspaces.recipes.{name}")
 
 
 def run(name: str, out: Path, *extra: str) -> dict:
@@ -228,8 +228,8 @@ def test_exit_on_agent_stop_asks_the_loop_to_stop_and_leaves_the_others_resumabl
     )
     assert first["complete"] and first["stop_reason"] == "criterion"
     assert not second["complete"] and second["stop_reason"] == "regroup"
-    assert sweep.seed_state(tmp_path / "seed1", 600) == "resume"
-    assert sweep.seed_state(tmp_path / "seed0", 600) == "complete"
+    assert seed_state(tmp_path / "seed1", 600) == "resume"
+    assert seed_state(tmp_path / "seed0", 600) == "complete"
 
 
 def wandb_records(path: Path) -> list:

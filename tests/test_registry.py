@@ -8,12 +8,16 @@ import numpy as np
 import pytest
 from test_analysis import learns_after, write_run
 
-from torchrl_actionspaces import analysis, make_env, registry, sweep
+from torchrl_actionspaces import make_env, registry
+from torchrl_actionspaces.analysis import curves, tables
+from torchrl_actionspaces.analysis.results import find_runs
 from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.envs import HammerEnv
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.gymnasium_envs import env_id, register_cells
+from torchrl_actionspaces.recipes import config_path
 from torchrl_actionspaces.robot import NUM_JOINTS
+from torchrl_actionspaces.study import sweep
 from torchrl_actionspaces.transforms import ControllerTransform, RobotState
 
 
@@ -95,10 +99,10 @@ def test_a_registered_controller_has_its_label_and_colour_in_the_analysis(
     for controller in ("toy", "impedance"):
         for seed in (0, 1):
             write_run(tmp_path, "ppo", "hammer", controller, seed, learns_after(10 + seed))
-    runs, _ = analysis.find_runs([tmp_path])
-    table = analysis.make_table(runs)
+    runs, _ = find_runs([tmp_path])
+    table = tables.make_table(runs)
     assert table.controllers == ["impedance", "toy"]  # the paper's first
-    header = analysis.table_markdown(table).splitlines()[2]
+    header = tables.table_markdown(table).splitlines()[2]
     assert header == "|  | impedance | toy damping |"
     colours = {}
 
@@ -107,8 +111,8 @@ def test_a_registered_controller_has_its_label_and_colour_in_the_analysis(
             colours[line.get_label()] = line.get_color()
         return paths
 
-    monkeypatch.setattr(analysis, "save_figure", keep_colours)
-    analysis.plot_curves(table, tmp_path)
+    monkeypatch.setattr(curves, "save_figure", keep_colours)
+    curves.plot_curves(table, tmp_path)
     assert colours["toy damping"] == "C9" and colours["impedance"] == "C0"
 
 
@@ -117,7 +121,7 @@ def test_a_task_without_released_settings_is_refused_by_the_released_profile():
         registry.Task("toy_hammer", HammerEnv, label="toy hammering", gym_name="ToyHammer")
     )
     try:
-        recipe = sweep.RECIPES / "ppo.yaml"
+        recipe = config_path("ppo")
         cell = ["task=toy_hammer", "controller=torque"]
         assert (
             load_config(recipe, [*cell, "profile=paper"], algorithm="ppo")["task"] == "toy_hammer"

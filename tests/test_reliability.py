@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
-from test_recipes import RECIPES, SMALL, read_episodes, recipe, run
+from test_recipes import SCRIPTS, SMALL, read_episodes, recipe, run
 
 import torchrl_actionspaces.algorithms.ppo as ppo_module
 from torchrl_actionspaces import make_env
@@ -100,7 +100,7 @@ def test_training_continues_through_divergence(tmp_path, monkeypatch, name):
 def start_run(tmp_path, *extra: str) -> subprocess.Popen:
     cmd = [
         sys.executable,
-        str(RECIPES / "ppo.py"),
+        str(SCRIPTS / "ppo.py"),
         *SMALL["ppo"],
         f"output_dir={tmp_path}",
         "total_frames=1000000",

@@ -9,8 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from torchrl_actionspaces import analysis, profiles
-from torchrl_actionspaces.sweep import STUDY_FIRST_PASS, STUDY_FRAMES
+from torchrl_actionspaces import profiles
+from torchrl_actionspaces.analysis import report, results, tables
+from torchrl_actionspaces.study import STUDY_FIRST_PASS, STUDY_FRAMES
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
@@ -35,7 +36,7 @@ def test_the_committed_tables_are_what_the_committed_runs_give(tmp_path, monkeyp
     """The page's regeneration command, run here, writes the committed table.md,
     table.tex and aggregate.md byte for byte."""
     monkeypatch.chdir(ROOT)
-    assert analysis.main(["docs/results/study", "--out", str(tmp_path), *EXPECTED]) == 0
+    assert report.main(["docs/results/study", "--out", str(tmp_path), *EXPECTED]) == 0
     for name in ("table.md", "table.tex", "aggregate.md"):
         assert (tmp_path / name).read_text() == (STUDY / "analysis" / name).read_text(), name
     settings = profiles.profile_markdown(
@@ -67,9 +68,9 @@ def test_every_run_is_accounted_for():
     budget (PPO 1M, SAC 500k or its first pass's 150k, profile=released), or is listed
     as missing in the table's notes; nothing but small text files (the environment lock
     among them), figures and the policies' short clips is committed."""
-    runs, unreadable = analysis.find_runs([STUDY])
+    runs, unreadable = results.find_runs([STUDY])
     assert not unreadable
-    table = analysis.make_table(
+    table = tables.make_table(
         runs,
         ["ppo", "sac"],
         ["peg_insertion", "hammer", "pushing"],

@@ -10,7 +10,7 @@ from pathlib import Path
 from test_recipes import read_episodes, recipe
 from test_resume import files
 
-from torchrl_actionspaces import sweep
+from torchrl_actionspaces.study import plan
 
 SCRIPT = Path(__file__).resolve().parents[1] / "slurm" / "sweep.sbatch"
 TINY = ["num_envs=2", "frames_per_batch=256", "logger.backend=none"]
@@ -19,7 +19,7 @@ TINY = ["num_envs=2", "frames_per_batch=256", "logger.backend=none"]
 def write_commands(root: Path, frames: int) -> Path:
     """The commands file for PPO, hammering with torque, seeds 0 and 1, as the sweep
     writes it when neither seed has started (one line: both seeds in one process)."""
-    (spec,) = sweep.plan(root, ["hammer"], ["torque"], ["ppo"], [0, 1], {"ppo": frames}, TINY)
+    (spec,) = plan.plan(root, ["hammer"], ["torque"], ["ppo"], [0, 1], {"ppo": frames}, TINY)
     path = root / "commands.txt"
     path.write_text(shlex.join(spec.command(resume=None)) + "\n")
     return path

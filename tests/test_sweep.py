@@ -18,18 +18,18 @@ import numpy as np
 import pytest
 import submitit
 
-from torchrl_actionspaces import episodes, registry, sweep
-from torchrl_actionspaces.analysis import find_runs, make_table, table_markdown
-from torchrl_actionspaces.config import load_config, parse_seeds
+from torchrl_actionspaces import episodes, registry
+from torchrl_actionspaces.analysis.results import find_runs
+from torchrl_actionspaces.analysis.tables import make_table, table_markdown
+from torchrl_actionspaces.config import load_config, parse_frames, parse_list, parse_seeds
 from torchrl_actionspaces.runs import AgentRuns, RunInUseError, lock_run_dir, run_dir_holder
+from torchrl_actionspaces.study import CONTROLLER_ORDER, launchers, plan, publish, sweep
 
 TINY = ["num_envs=2", "frames_per_batch=256", "logger.backend=none"]
 
 
-def specs_for(root: Path, seeds: list[int], frames: int, *extra: str) -> list[sweep.RunSpec]:
-    return sweep.plan(
-        root, ["hammer"], ["torque"], ["ppo"], seeds, {"ppo": frames}, [*TINY, *extra]
-    )
+def specs_for(root: Path, seeds: list[int], frames: int, *extra: str) -> list[plan.RunSpec]:
+    return plan.plan(root, ["hammer"], ["torque"], ["ppo"], seeds, {"ppo": frames}, [*TINY, *extra])
 
 
 def children(pid: int) -> list[int]:
@@ -44,10 +44,10 @@ def test_default_controllers_are_the_papers_four_and_extras_run_when_asked(tmp_p
     assert sweep.main(["--root", str(tmp_path), "--tasks", "hammer", "--algorithms", "ppo",
                        "--seeds", "0", "--dry-run"]) == 0  # fmt: skip
     planned = capsys.readouterr().out
-    for controller in sweep.CONTROLLER_ORDER:
+    for controller in CONTROLLER_ORDER:
         assert f"ppo/hammer/{controller}/seeds 0 " in planned
     assert "controller=osc" not in planned and "controller=variable_impedance" not in planned
-    specs = sweep.plan(
+    specs = plan.plan(
         tmp_path, ["hammer"], list(registry.later_controllers()), ["ppo", "sac"], [0], {}, TINY
     )
     assert [s.name for s in specs] == [
@@ -63,13 +63,13 @@ def test_plan_layout_budgets_and_bad_overrides(tmp_path):
     ROOT/<algorithm>/<task>/<controller>/seed<k>; budgets come from --total-frames (one
     number or per algorithm) or else the recipe's config; overrides reach every run
     ("sac:" ones only SAC's); unknown or reserved keys fail before any run."""
-    specs = sweep.plan(
+    specs = plan.plan(
         tmp_path,
         ["hammer", "pushing"],
         ["impedance", "torque"],
         ["ppo", "sac"],
         parse_seeds("0-2"),
-        sweep.parse_frames("ppo=300000", ["ppo", "sac"]),
+        parse_frames("ppo=300000", ["ppo", "sac"]),
         ["logger.backend=none", "sac:utd_ratio=2"],
     )
     assert len(specs) == 2 * 2 * 2 and all(spec.seeds == (0, 1, 2) for spec in specs)
@@ -82,14 +82,14 @@ def test_plan_layout_budgets_and_bad_overrides(tmp_path):
     assert command[-1] == "resume=true" and "utd_ratio=2" in command
     assert "seeds=0,1,2" in command and f"output_dir={sac.cell_dir}" in command
     assert "progress=false" in command and "utd_ratio=2" not in ppo.command(resume=False)
-    assert sweep.parse_frames("1e6", ["ppo", "sac"]) == {"ppo": 1_000_000, "sac": 1_000_000}
+    assert parse_frames("1e6", ["ppo", "sac"]) == {"ppo": 1_000_000, "sac": 1_000_000}
     with pytest.raises(ValueError, match="unknown config key 'lr2'"):
         specs_for(tmp_path, [0], 512, "lr2=1")
     for key in ("seed", "seeds"):
         with pytest.raises(ValueError, match="set by the sweep"):
             specs_for(tmp_path, [0], 512, f"{key}=3")
     with pytest.raises(ValueError, match="valid: peg_insertion, hammer, pushing"):
-        sweep.parse_list("hammer,screwing", ("peg_insertion", "hammer", "pushing"), "task")
+        parse_list("hammer,screwing", ("peg_insertion", "hammer", "pushing"), "task")
 
 
 def write_seed(cell: Path, seed: int, summary: dict | None, checkpoint: int | None) -> None:
@@ -116,7 +116,7 @@ def test_idempotent_per_seed(tmp_path, capsys):
         ((1, 2), "resume"),  # seed 1: complete for a smaller budget, so extended
         ((4, 5), "fresh"),
     ]
-    assert sweep.pending(specs) == specs[1:]
+    assert plan.pending(specs) == specs[1:]
     root = str(tmp_path)
     argv = ["--root", root, "--tasks", "hammer", "--controllers", "torque", "--algorithms", "ppo"]
     assert sweep.main([*argv, "--seeds", "0-5", "--frames", "512", "--dry-run", *TINY]) == 0
@@ -205,7 +205,7 @@ def test_submitit_array_requeues_a_preempted_run_from_its_checkpoint(tmp_path):
     specs += specs_for(tmp_path / "runs", [1], 512)
     executor = submitit.LocalExecutor(tmp_path / "submitit")
     executor.update_parameters(timeout_min=60)  # no timeout: a preemption
-    jobs = sweep.launch_submitit(specs, executor)
+    jobs = launchers.launch_submitit(specs, executor)
     try:
         checkpoints = specs[0].run_dir(0) / "checkpoints"
         deadline = time.monotonic() + 120
@@ -287,11 +287,11 @@ def test_a_regrouping_process_is_followed_by_one_for_the_rest_and_seeds_publish(
     recipes = tmp_path / "recipes"
     recipes.mkdir()
     (recipes / "ppo.py").write_text(FAKE_RECIPE)
-    (recipes / "ppo.yaml").write_text((sweep.RECIPES / "ppo.yaml").read_text())
-    monkeypatch.setattr(sweep, "RECIPES", recipes)
+    (recipes / "ppo.yaml").write_text((plan.RECIPES / "ppo.yaml").read_text())
+    monkeypatch.setattr(plan, "RECIPES", recipes)
     published = tmp_path / "published"
-    spec = sweep.RunSpec("ppo", "hammer", "torque", (0, 1, 2), tmp_path / "root", 1000)
-    codes = sweep.launch_local([spec], jobs=1, poll_s=0.05, publish=published)
+    spec = plan.RunSpec("ppo", "hammer", "torque", (0, 1, 2), tmp_path / "root", 1000)
+    codes = launchers.launch_local([spec], jobs=1, poll_s=0.05, publish=published)
     out = capsys.readouterr().out
     assert list(codes) == [
         "ppo/hammer/torque/seeds 0,1,2",
@@ -347,7 +347,7 @@ def test_published_runs_give_the_same_table_as_the_run_directories(tmp_path):
     makes the same table and the same curves' data from either tree."""
     published = tmp_path / "published"
     specs = specs_for(tmp_path / "root", [0, 1], 512, "criterion=0.0", "window=4")
-    sweep.launch_local(specs, jobs=1, publish=published)
+    launchers.launch_local(specs, jobs=1, publish=published)
     (from_root, _), (from_published, _) = find_runs([tmp_path / "root"]), find_runs([published])
     assert len(from_published) == 2
     for a, b in zip(from_root, from_published, strict=True):
@@ -363,16 +363,16 @@ def test_published_logs_keep_one_row_per_bin_and_every_sparse_row():
     2,000-step bin, as written; PPO's per-update rows (every 2,048 steps) stay whole; a
     resumed run's repeated steps keep their order. Published logs use 10,000-step bins."""
     per_episode = "".join(f"{31 * k},{k / 10}\n" for k in range(1, 200))  # to step 6169
-    thinned = sweep.thin_log(per_episode, 2000).splitlines()
+    thinned = publish.thin_log(per_episode, 2000).splitlines()
     assert thinned == ["1984,6.4", "3999,12.9", "5983,19.3", "6169,19.9"]
     assert set(thinned) <= set(per_episode.splitlines())
     per_update = "".join(f"{2048 * k},{k}\n" for k in range(1, 50))
-    assert sweep.thin_log(per_update, 2000) == per_update
+    assert publish.thin_log(per_update, 2000) == per_update
     resumed = "1000,a\n1900,b\n2100,c\n1500,d\n1999,e\n2500,f\n"
-    assert sweep.thin_log(resumed, 2000) == "1900,b\n2100,c\n1999,e\n2500,f\n"
-    assert sweep.thin_log("", 2000) == ""
-    assert sweep.thin_log(per_episode).splitlines() == ["6169,19.9"]
-    assert sweep.LOG_BIN_STEPS == 10_000
+    assert publish.thin_log(resumed, 2000) == "1900,b\n2100,c\n1999,e\n2500,f\n"
+    assert publish.thin_log("", 2000) == ""
+    assert publish.thin_log(per_episode).splitlines() == ["6169,19.9"]
+    assert publish.LOG_BIN_STEPS == 10_000
 
 
 def test_a_seed_published_by_the_earlier_sweep_is_packed_in_place(tmp_path):
@@ -387,14 +387,14 @@ def test_a_seed_published_by_the_earlier_sweep_is_packed_in_place(tmp_path):
     log = "".join(f"{s},{c}\n" for s, c, _ in rows)
     (seed_dir / "run" / "scalars" / "episode_score.csv").write_text(log)
     before = episodes.read_episodes(seed_dir)
-    sweep.pack_published(seed_dir)
+    publish.pack_published(seed_dir)
     assert sorted(p.name for p in seed_dir.iterdir()) == ["episodes.npz", "run"]
     after = episodes.read_episodes(seed_dir)
     assert all(np.array_equal(a, b) for a, b in zip(before, after, strict=True))
     packed = (seed_dir / "run" / "scalars" / "episode_score.csv").read_text()
-    assert packed == sweep.thin_log(log) and packed.splitlines() == [log.splitlines()[-1]]
+    assert packed == publish.thin_log(log) and packed.splitlines() == [log.splitlines()[-1]]
     files = {p: p.read_bytes() for p in seed_dir.rglob("*") if p.is_file()}
-    sweep.pack_published(seed_dir)
+    publish.pack_published(seed_dir)
     assert files == {p: p.read_bytes() for p in seed_dir.rglob("*") if p.is_file()}
 
 
@@ -410,7 +410,7 @@ def test_a_seed_whose_episodes_do_not_parse_is_left_as_it_is(tmp_path):
     )
     files = {p: p.read_bytes() for p in seed_dir.rglob("*") if p.is_file()}
     with pytest.raises((EOFError, ValueError)):
-        sweep.pack_published(seed_dir)
+        publish.pack_published(seed_dir)
     assert files == {p: p.read_bytes() for p in seed_dir.rglob("*") if p.is_file()}
 
 
@@ -428,7 +428,7 @@ def test_a_seed_being_trained_is_locked_against_a_second_run(tmp_path, capsys):
         who = f"pid {holder.pid} on {socket.gethostname()}"
         assert run_dir_holder(cell / "seed0") == who
         cfg = load_config(
-            sweep.RECIPES / "ppo.yaml",
+            plan.RECIPES / "ppo.yaml",
             [f"output_dir={cell}", "total_frames=60", "logger.backend=none", "progress=false"],
         )
         with pytest.raises(RunInUseError, match=f"seed0 is being trained by {who}"):

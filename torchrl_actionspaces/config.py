@@ -23,6 +23,7 @@ import yaml
 
 from torchrl_actionspaces.errors import InputError, MissingInputError
 from torchrl_actionspaces.profiles import check_profile, profile_overrides
+from torchrl_actionspaces.registry import ALGORITHMS
 
 Config = dict[str, Any]
 FREE_SECTIONS = ("controller_settings", "env_settings")
@@ -82,6 +83,41 @@ def parse_seeds(text: str | int | list) -> list[int]:
     if not seeds or min(seeds) < 0:
         raise InputError(f"seeds must be non-negative integers, got {text!r}")
     return sorted(set(seeds))
+
+
+def parse_list(text: str, valid: tuple[str, ...], what: str) -> list[str]:
+    """A comma-separated list of names, each one of `valid`."""
+    items = [item.strip() for item in text.split(",") if item.strip()]
+    unknown = [item for item in items if item not in valid]
+    if unknown or not items:
+        raise InputError(
+            f"unknown {what} {', '.join(unknown) or '(none)'}; valid: {', '.join(valid)}"
+        )
+    return items
+
+
+def parse_frames(text: str | None, algorithms: list[str]) -> dict[str, int | None]:
+    """`--total-frames`: one number for every algorithm, or "ppo=1000000,sac=250000"."""
+    frames: dict[str, int | None] = dict.fromkeys(algorithms)
+    if text is None:
+        return frames
+    if "=" not in text:
+        return dict.fromkeys(algorithms, _frame_count(text))
+    for item in text.split(","):
+        algorithm, _, value = item.partition("=")
+        parse_list(algorithm, ALGORITHMS, "algorithm")
+        frames[algorithm.strip()] = _frame_count(value)
+    return frames
+
+
+def _frame_count(text: str) -> int:
+    """A step count written as an int or an integral float ("500000", "5e5", "1_000_000")."""
+    value = parse_value(text)
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if not isinstance(value, int) or isinstance(value, bool):
+        raise InputError(f"total frames must be an integer, got {text!r}")
+    return value
 
 
 def config_seeds(cfg: Config) -> list[int]:

@@ -4,7 +4,7 @@ A recipe writes `episodes.csv`: one row per finished episode, `end_step` (enviro
 steps of its agent when it ended), `score` (the task metric) and `return`. The scores
 and returns are float32 values (the env's), written as float64 decimals.
 
-A published run (`sweep.publish_seed`) holds `episodes.npz` instead: what the analysis
+A published run (`study.publish.publish_seed`) holds `episodes.npz` instead: what the analysis
 measures, per episode, as arrays, losslessly, each LZMA-compressed: `score` (float32)
 and `end_step_delta` (int64: end_step minus the previous episode's, the first one's
 own), whose cumulative sum is `end_step` (an end step itself costs LZMA about a byte per

@@ -25,10 +25,10 @@ import torch
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import step_mdp
 
-from torchrl_actionspaces.analysis import bootstrap_interval
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.make import make_training_env
+from torchrl_actionspaces.measure import bootstrap_interval
 from torchrl_actionspaces.policy import LoadedPolicy, Policy, load_policies
 
 MAX_WORLDS = 64  # episodes run side by side in one env

@@ -4,6 +4,8 @@ Steps are policy steps (10 Hz) summed over envs. An episode's score is the task 
 at its last step; the rolling score is the mean over the most recent `window` completed
 episodes, defined once a full window has completed. Steps to criterion is the step count
 at which the rolling score first reaches the criterion (0.8), or None if it never does.
+`bootstrap_interval` is the percentile bootstrap the tables (a median over seeds) and
+the evaluations (a mean score) report.
 """
 
 from __future__ import annotations
@@ -15,6 +17,30 @@ import torch
 from tensordict import TensorDictBase
 
 from torchrl_actionspaces.errors import InputError
+
+BOOTSTRAP_RESAMPLES = 10_000
+
+
+def bootstrap_interval(
+    values: np.ndarray,
+    statistic=np.median,
+    *,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = 0,
+    level: float = 0.95,
+) -> tuple[float, float]:
+    """Percentile-bootstrap interval of `statistic` (np.median, np.mean: a reduction
+    taking `axis`) of `values` (which may hold +inf): the (1-level)/2 and (1+level)/2
+    quantiles of the statistic of `resamples` resamples with replacement, as order
+    statistics (lower and higher), so +inf stays exact."""
+    values = np.asarray(values, dtype=np.float64)
+    rng = np.random.default_rng(seed)
+    stats = statistic(values[rng.integers(0, len(values), (resamples, len(values)))], axis=1)
+    tail = (1 - level) / 2
+    return (
+        float(np.quantile(stats, tail, method="lower")),
+        float(np.quantile(stats, 1 - tail, method="higher")),
+    )
 
 
 def steps_to_criterion(

@@ -7,7 +7,7 @@ a01877d, its `examples/param_files/working*/` configs and the stable-baselines 2
 defaults they rely on) for each task x controller x algorithm cell, as far as it is
 known. Each difference is one row of `DIFFERENCES`: what differs, the paper's and the
 released value, where the released one comes from, and, for a cell, the recipe config
-overrides (dotted keys of recipes/*.yaml) that give each value. A row that does not
+overrides (dotted keys of recipes/<algorithm>.yaml) that give each value. A row that does not
 apply to a cell gives none.
 
 In a recipe: yaml defaults < the profile's values < explicit key=value overrides, and

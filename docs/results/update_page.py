@@ -2,7 +2,7 @@
 
     python docs/results/update_page.py [--figures]
 
-Packs newly published seeds of the study and the ablation (`sweep.pack_published`:
+Packs newly published seeds of the study and the ablation (`publish.pack_published`:
 episodes.npz, thinned CSV logs; their frozen sweeps publish episodes.csv.gz and whole logs;
 committed ones stay), runs
 the analysis over the committed runs (docs/results/study) into
@@ -22,7 +22,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-from torchrl_actionspaces import ablation, analysis, episodes, profiles, sweep
+from torchrl_actionspaces import episodes, profiles
+from torchrl_actionspaces.analysis import ablation, report
+from torchrl_actionspaces.study import publish
 
 RESULTS = Path(__file__).resolve().parent
 STUDY = RESULTS / "study"
@@ -46,7 +48,7 @@ def published_count(seed_dir: Path) -> int | None:
 
 
 def pack_new_seeds(tree: Path) -> list[Path]:
-    """`sweep.pack_published` each seed directory under `tree` that is not committed as
+    """`publish.pack_published` each seed directory under `tree` that is not committed as
     it is (untracked, or republished by the sweep's second pass; the frozen sweeps
     publish episodes.csv.gz and whole logs), once it holds every episode its
     summary.json counts. Returns the directories that do not yet: the sweep publishes
@@ -65,7 +67,7 @@ def pack_new_seeds(tree: Path) -> list[Path]:
         if count is None or published_count(seed_dir) != count:
             waiting.append(seed_dir)
         elif (seed_dir / episodes.PUBLISHED_BEFORE).exists():
-            sweep.pack_published(seed_dir)
+            publish.pack_published(seed_dir)
     return waiting
 
 
@@ -78,7 +80,7 @@ def main() -> None:
     out = STUDY / "analysis"
     figures = [] if "--figures" in sys.argv[1:] else ["--no-figures"]
     study = ["docs/results/study", "--out", "docs/results/study/analysis"]
-    analysis.main([*study, *EXPECTED, *figures])
+    report.main([*study, *EXPECTED, *figures])
     # the ablation's table reads the study's seeds 0 and 1 as its released row
     ablation.main([*ablation.readme_command(RESULTS / "ablation" / "README.md"), *figures])
     settings = profiles.profile_markdown("released", ALGORITHMS, TASKS, CONTROLLERS)

@@ -29,7 +29,8 @@ import numpy as np
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from torchrl_actionspaces.analysis import GRID_POINTS, Cell, Table, save_figure  # noqa: E402
+from torchrl_actionspaces.analysis.curves import GRID_POINTS, save_figure  # noqa: E402
+from torchrl_actionspaces.analysis.tables import Cell, Table  # noqa: E402
 from torchrl_actionspaces.registry import (  # noqa: E402
     controller_color,
     controller_label,
@@ -116,7 +117,7 @@ def aggregate_markdown(table: Table) -> str:
         "# Across tasks",
         "",
         "Lower is better everywhere (environment steps to the criterion). Method: the "
-        "docstring of `torchrl_actionspaces/aggregate.py`.",
+        "docstring of `torchrl_actionspaces/analysis/aggregate.py`.",
     ]
     for algorithm in table.algorithms:
         lines += ["", f"## {algorithm.upper()}", "", "Ordering per task (median, millions):", ""]

@@ -1,0 +1,13 @@
+"""The analysis layer: what the runs of a study show.
+
+- `results`: run directories as the analysis reads them (`find_runs`, `RunResult`);
+- `tables`: steps to criterion per cell, median over seeds with a bootstrap interval,
+  as markdown and LaTeX;
+- `curves`: the learning curves;
+- `aggregate`: across tasks: ordering, ranks, probability of improvement, profiles;
+- `report`: the command line, `python -m torchrl_actionspaces.analysis`, writing them all;
+- `ablation`, `beside`, `exploration`: the ablation's table, a second study beside the
+  first, what each cell's untrained agent does.
+
+The library (envs, controllers, algorithms, recipes) imports nothing of it.
+"""

@@ -1,0 +1,113 @@
+"""A second study's cells beside the first study's: per cell, what changed (the rows of
+`profile=reproduction` that apply to it, and the budget), the first study's steps to
+criterion, and the second's over 100 and over 500 episodes, with the seeds that reached.
+
+    python -m torchrl_actionspaces.beside docs/results/reproduction \
+        --first docs/results/study --out docs/results/reproduction/analysis/beside.md
+
+Cells as in `analysis` (median over seeds [95% bootstrap interval] (seeds counted), a run
+short of the criterion counting as +infinity). A cell "reaches" when its median does: at
+least three of its five seeds within the budget. Only the second study's cells are shown.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from torchrl_actionspaces.analysis.results import find_runs
+from torchrl_actionspaces.analysis.tables import Cell, Table, make_table, row_label
+from torchrl_actionspaces.cli import run_cli
+from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.profiles import CORRECTIONS
+from torchrl_actionspaces.registry import controller_label
+
+WINDOWS = (100, 500)
+EVERY_CELL = ("window_500",)  # corrections that change the measurement, not the cell
+
+
+def reached(cell: Cell) -> str:
+    """Seeds at the criterion, of those counted: "2/5"."""
+    return f"{sum(np.isfinite(v) for v in cell.values)}/{len(cell.values)}" if cell.values else "-"
+
+
+def changes(algorithm: str, task: str, controller: str, first: Cell, second: Cell) -> str:
+    """The corrections that apply to the cell, and its budget if it differs."""
+    names = [
+        name
+        for name, correction in CORRECTIONS.items()
+        if name not in EVERY_CELL and correction.values(task, controller, algorithm)
+    ]
+    if first.budget and second.budget and first.budget != second.budget:
+        names.append(f"budget {first.budget / 1e6:g}M -> {second.budget / 1e6:g}M")
+    return ", ".join(f"`{n}`" if n in CORRECTIONS else n for n in names) or "-"
+
+
+def beside_markdown(first: Table, second: dict[int, Table]) -> str:
+    """One row per cell of `second` (by window) that has runs: the first study's cell
+    and the second's per window, each with its seeds at the criterion."""
+    main = second[WINDOWS[0]]
+    header = ["cell", "what changed", "first study (`released`)", "reached"]
+    for window in WINDOWS:
+        header += [f"second study (`reproduction`), {window} episodes", "reached"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    shown = reaching = 0
+    for (algorithm, task, controller), cell in main.cells.items():
+        if not cell.values:
+            continue
+        old = first.cells.get((algorithm, task, controller), Cell())
+        label = f"{row_label(algorithm, task)}, {controller_label(controller)}"
+        row = [label, changes(algorithm, task, controller, old, cell), old.text(), reached(old)]
+        for window in WINDOWS:
+            new = second[window].cells[algorithm, task, controller]
+            row += [new.text(), reached(new)]
+        lines.append("| " + " | ".join(row) + " |")
+        shown += 1
+        reaching += bool(np.isfinite(cell.median))
+    lines += [
+        "",
+        f"{reaching} of these {shown} cells reach the criterion over 100 episodes (median "
+        "over seeds). Median over seeds [95% bootstrap interval of the median] (seeds "
+        "counted); 'reached': seeds at the criterion within the budget. "
+        "`window_500` applies to every cell of the second study.",
+    ]
+    missing = [note for note in main.notes if not note.startswith("not expected")]
+    if missing:
+        lines += ["", "Missing or incomplete runs of the second study:", ""]
+        lines += [f"- {note}" for note in missing]
+    return "\n".join(lines) + "\n"
+
+
+def beside(second: Path, first: Path, seeds: list[int] | None = None) -> str:
+    """`beside_markdown` of the runs under `second` against the same cells under `first`."""
+    tables = {window: make_table(find_runs([second], window)[0], seeds=seeds) for window in WINDOWS}
+    main = tables[WINDOWS[0]]
+    reference = make_table(
+        find_runs([first])[0], main.algorithms, main.tasks, main.controllers, main.seeds
+    )
+    return beside_markdown(reference, tables)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m torchrl_actionspaces.beside", description=__doc__.split("\n\n")[0]
+    )
+    parser.add_argument("second", type=Path, help="the second study's runs")
+    parser.add_argument("--first", type=Path, required=True, help="the first study's runs")
+    parser.add_argument("--out", type=Path, required=True, help="the markdown file to write")
+    args = parser.parse_args(argv)
+    try:
+        text = beside(args.second, args.first, seeds=[0, 1, 2, 3, 4])
+    except InputError as error:
+        parser.error(str(error))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(text)
+    print(text, end="")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    run_cli(main)
