@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from torchrl_actionspaces.analysis import CONTROLLER_LABELS
 from torchrl_actionspaces.evaluate import evaluation_env, run_episodes
 from torchrl_actionspaces.policy import LoadedPolicy, load_policies
-from torchrl_actionspaces.sweep import CONTROLLER_ORDER
+from torchrl_actionspaces.registry import controller_label
+from torchrl_actionspaces.study import CONTROLLER_ORDER
 
 RESULTS = Path(__file__).parent / "results"
 SAMPLED = 32
@@ -85,19 +85,19 @@ def main() -> None:
     torch.set_num_threads(1)
     if args.study is not None:
         blocks = [
-            (CONTROLLER_LABELS[c], args.study / "ppo" / "pushing" / c) for c in CONTROLLER_ORDER
+            (controller_label(c), args.study / "ppo" / "pushing" / c) for c in CONTROLLER_ORDER
         ]
         command = "--study ROOT"
         if args.ablation is not None:
             command += " --ablation ROOT"
             for controller in ("impedance", "inverse_dynamics"):
-                label = f"{CONTROLLER_LABELS[controller]}, `push_observation`"
+                label = f"{controller_label(controller)}, `push_observation`"
                 cell = args.ablation / "push_observation" / "ppo" / "pushing" / controller
                 blocks.append((label, cell))
         write(RESULTS / "study" / "pushing_final_pose.md", command, blocks)
     if args.reproduction is not None:
         root = args.reproduction / "ppo" / "pushing"
-        blocks = [(CONTROLLER_LABELS[c], root / c) for c in CONTROLLER_ORDER]
+        blocks = [(controller_label(c), root / c) for c in CONTROLLER_ORDER]
         write(RESULTS / "reproduction" / "pushing_final_pose.md", "--reproduction ROOT", blocks)
 
 

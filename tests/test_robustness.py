@@ -13,8 +13,8 @@ from torchrl_actionspaces import robustness
 from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.evaluate import evaluation_env
 from torchrl_actionspaces.export import FORMAT
+from torchrl_actionspaces.recipes import RECIPES
 
-RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 SCALE = np.linspace(0.1, 1.0, 28)  # hammering: 28 observation entries
 
 
