@@ -7,6 +7,7 @@ tree's recipes/ folder."""
 
 import ast
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -155,9 +156,14 @@ def test_the_installed_package_plans_a_sweep_without_the_source_tree(tmp_path):
     """A wheel of the package holds the recipes and their settings; installed on its own
     (no source tree on the path, another working directory), its sweep plans and
     dry-runs a cell, the recipe under the installed package."""
+    source = tmp_path / "source"  # a copy: the build writes build/ and *.egg-info into it
+    source.mkdir()
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy2(ROOT / name, source / name)
+    shutil.copytree(PACKAGE, source / PACKAGE.name, ignore=shutil.ignore_patterns("__pycache__"))
     build = subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
-         "--wheel-dir", str(tmp_path / "wheel"), str(ROOT)],
+         "--wheel-dir", str(tmp_path / "wheel"), str(source)],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert build.returncode == 0, build.stderr
