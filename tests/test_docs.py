@@ -165,7 +165,7 @@ def known_names() -> set[str]:
             return set()
         return set(node) | {k for value in node.values() for k in keys(value)}
 
-    for config in (ROOT / "recipes").glob("*.yaml"):
+    for config in (ROOT / "torchrl_actionspaces" / "recipes").glob("*.yaml"):
         names |= keys(yaml.safe_load(config.read_text()))
     # and the words of the code (the tests' names, the TorchRL and MuJoCo names the
     # benchmarks use, environment variables, the ablation's commands)
