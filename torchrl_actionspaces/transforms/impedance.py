@@ -22,71 +22,48 @@ insertion; s_p = 0.9 m, s_r = 0.3 rad for hammering and pushing (the task sets t
 
 from __future__ import annotations
 
+from typing import Any
+
 import numba
 import numpy as np
 
 from torchrl_actionspaces.envs.base import clip_and_save
-from torchrl_actionspaces.rotations import log_relative
-from torchrl_actionspaces.transforms.base import (
-    KernelArrays,
-    PoseSetpointController,
-    RobotState,
+from torchrl_actionspaces.transforms.base import checked_inverse_dynamics_form
+from torchrl_actionspaces.transforms.kernels import (
+    cholesky_solve,
+    dot,
     inverse_dynamics_torque,
-    read_quantities,
+    task_space_acceleration,
 )
+from torchrl_actionspaces.transforms.model import KernelArrays, RobotState, read_quantities
+from torchrl_actionspaces.transforms.setpoints import STIFFNESS, PoseSetpointController, task_gains
 
 
 class ImpedanceController(PoseSetpointController):
     """Policy action -> tool-site pose delta, tracked by a critically damped impedance.
 
     Args:
-        position_scale_m: s_p, position setpoint change per unit action (m); default the
-            task's (0.3 peg insertion, 0.9 otherwise).
-        rotation_scale_rad: s_r, rotation setpoint change per unit action (rad); default
-            the task's (0.1 peg insertion, 0.3 otherwise).
-        position_frame: "world" or "tool" (the site frame at t_k); default the task's.
-        bound: action bound, policy units (PPO default 1; SAC (1.67 x3, 0.6 x3)).
         stiffness: K diagonal (s^-2), 6 numbers. damping: B diagonal (s^-1), default
-            2 sqrt(K). null_damping_s: B_null (s^-1). pinv_damping: J+ damping.
-        velocity_setpoints: the action also carries xd_des (12 numbers instead of 6).
+            2 sqrt(K). pinv_damping: J+ damping.
         inverse_dynamics_form: "discrete" (exact for the Euler step) or "continuous"
             (H qdd + C + G + D qdot, the released code's mj_inverse).
+        **pose: the setpoint's settings (`PoseSetpointController`: scales and frame,
+            default the task's; bound, PPO default 1, SAC (1.67 x3, 0.6 x3); velocity
+            setpoints; B_null, `null_damping_s`).
     """
 
     def __init__(
         self,
         *,
-        position_scale_m: float | None = None,
-        rotation_scale_rad: float | None = None,
-        position_frame: str | None = None,
-        bound: float | np.ndarray = 1.0,
-        stiffness: np.ndarray = (2.0, 2.0, 2.0, 6.0, 6.0, 6.0),
+        stiffness: np.ndarray = STIFFNESS,
         damping: np.ndarray | None = None,
-        null_damping_s: float = 1.0,
         pinv_damping: float = 1e-6,
-        velocity_setpoints: bool = False,
-        mass_scale: float = 1.0,
-        substeps: int = 10,
         inverse_dynamics_form: str = "discrete",
+        **pose: Any,
     ) -> None:
-        super().__init__(
-            position_scale_m=position_scale_m,
-            rotation_scale_rad=rotation_scale_rad,
-            position_frame=position_frame,
-            velocity_setpoints=velocity_setpoints,
-            bound=bound,
-            needs=frozenset({"mass_matrix", "bias", "jacobian"}),
-            mass_scale=mass_scale,
-            substeps=substeps,
-            inverse_dynamics_form=inverse_dynamics_form,
-        )
-        self.stiffness = np.broadcast_to(np.asarray(stiffness, dtype=float), (6,)).copy()
-        self.damping_gain = (
-            2 * np.sqrt(self.stiffness)
-            if damping is None
-            else np.broadcast_to(np.asarray(damping, dtype=float), (6,)).copy()
-        )
-        self.null_damping_s = float(null_damping_s)
+        super().__init__(**pose)
+        self.inverse_dynamics_form = checked_inverse_dynamics_form(inverse_dynamics_form)
+        self.stiffness, self.damping_gain = task_gains(stiffness, damping)
         self.pinv_damping = float(pinv_damping)
         self._gains: dict[tuple[int, int, int], tuple[np.ndarray, ...]] = {}
 
@@ -100,37 +77,42 @@ class ImpedanceController(PoseSetpointController):
 
     def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
         K, B = self.gains(state.q.shape[0])
-        qdd = impedance_acceleration(state, setpoint, K, B, self.pinv_damping, self.null_damping_s)
-        return self.inverse_dynamics(state, qdd)
+        return self.pose_torque(impedance_law, self.pinv_damping, state, setpoint, K, B)
 
     def fused_torque(
         self, setpoint: tuple[np.ndarray, ...], arrays: KernelArrays, torque: tuple
     ) -> bool:
         K, B = self.gains(arrays.q.shape[0])
         return impedance_substep(
-            setpoint, K, B, self.pinv_damping, self.null_damping_s, self._dt_damping,
+            setpoint, K, B, self.pinv_damping, self.null_damping_s, self.dt_damping,
             self.damping, arrays.model, arrays.gravity_model, arrays.outputs, arrays.qdot,
             arrays.u, torque,
         )  # fmt: skip
 
 
-def impedance_acceleration(
-    state: RobotState,
-    setpoint: tuple[np.ndarray, np.ndarray, np.ndarray],
+@numba.njit(cache=True)
+def impedance_law(
+    setpoint: tuple,
     K: np.ndarray,
     B: np.ndarray,
     pinv_damping: float,
     null_damping_s: float,
-) -> np.ndarray:
-    """qdd* (rad/s^2, (N, 7)) of the impedance law for the pose setpoint
-    (x_des, R_des, xd_des), with per-env gains K (s^-2) and B (s^-1), each (N, 6)."""
+    dt_damping: np.ndarray,
+    damping: np.ndarray,
+    H: np.ndarray,
+    bias: np.ndarray,
+    J: np.ndarray,
+    x: np.ndarray,
+    R: np.ndarray,
+    qdot: np.ndarray,
+    u: np.ndarray,
+) -> None:
+    """u = ID(qdd*) (`inverse_dynamics_torque`, N m), qdd* the impedance law's joint
+    acceleration (`task_acceleration`) for the setpoint (x_des, R_des, xd_des), per env."""
     x_des, R_des, xd_des = setpoint
-    qdd = np.empty_like(state.qdot)
-    task_acceleration(
-        state.J, state.qdot, state.x, state.R, x_des, R_des, xd_des,
-        K, B, pinv_damping, null_damping_s, qdd,
-    )  # fmt: skip
-    return qdd
+    qdd = np.empty_like(u)
+    task_acceleration(J, qdot, x, R, x_des, R_des, xd_des, K, B, pinv_damping, null_damping_s, qdd)
+    inverse_dynamics_torque(H, dt_damping, qdd, bias, damping, qdot, u)
 
 
 @numba.njit(cache=True)
@@ -150,15 +132,14 @@ def impedance_substep(
     torque: tuple,
 ) -> bool:
     """A substep's torque, applied: H, C + G, J and the site pose read from the worlds,
-    qdd* of the impedance law (`task_acceleration`) for the setpoint (x_des, R_des,
-    xd_des), u = ID(qdd*) (`inverse_dynamics_torque`), ctrl = clip(u) (`clip_and_save`
-    of the base env's `torque` arrays); whether any world is finished."""
+    u = `impedance_law`, ctrl = clip(u) (`clip_and_save` of the base env's `torque`
+    arrays); whether any world is finished."""
     read_quantities(model, gravity_model, outputs)
     H, bias, J, x, R, _ = outputs
-    x_des, R_des, xd_des = setpoint
-    qdd = np.empty_like(u)
-    task_acceleration(J, qdot, x, R, x_des, R_des, xd_des, K, B, pinv_damping, null_damping_s, qdd)
-    inverse_dynamics_torque(H, dt_damping, qdd, bias, damping, qdot, u)
+    impedance_law(
+        setpoint, K, B, pinv_damping, null_damping_s, dt_damping, damping, H, bias, J, x, R,
+        qdot, u,
+    )  # fmt: skip
     return clip_and_save(u, *torque)
 
 
@@ -180,22 +161,17 @@ def task_acceleration(
     """qdd* = J+ (K e + B (xd_des - J qdot)) - (I - J# J) B_null qdot, each env (row n,
     its gains K[n], B[n]):
 
-    e = (x_des - x, rotvec(R_des R^T)); with A = J J^T, J+ y = J^T (A + 1e-6 I)^-1 y and
+    e = (x_des - x, rotvec(R_des R^T)) and xdd = K e + B (xd_des - J qdot)
+    (`task_space_acceleration`); with A = J J^T, J+ y = J^T (A + 1e-6 I)^-1 y and
     (I - J# J) qdot = qdot - J^T A^-1 J qdot, so qdd* = J^T (y1 + B_null y2) - B_null qdot
-    with (A + 1e-6 I) y1 = K e + B (xd_des - J qdot) and A y2 = J qdot (Cholesky).
+    with (A + 1e-6 I) y1 = xdd and A y2 = J qdot (Cholesky).
     """
     e, xd, xdd = np.empty(6), np.empty(6), np.empty(6)
     y1, y2, work = np.empty(6), np.empty(6), np.empty(6)
     A, L, product = np.empty((6, 6)), np.empty((6, 6)), np.empty((3, 3))
     for n in range(J.shape[0]):
         Jn = J[n]
-        for r in range(6):
-            xd[r] = dot(Jn[r], qdot[n])
-        for r in range(3):
-            e[r] = x_des[n, r] - x[n, r]
-        log_relative(R_des[n], R[n], e[3:], product)
-        for r in range(6):
-            xdd[r] = K[n, r] * e[r] + B[n, r] * (xd_des[n, r] - xd[r])
+        task_space_acceleration(n, J, qdot, x, R, x_des, R_des, xd_des, K, B, xd, e, xdd, product)
         for r in range(6):  # the lower triangle: all that cholesky_factor reads
             for c in range(r + 1):
                 A[r, c] = dot(Jn[r], Jn[c])
@@ -210,61 +186,3 @@ def task_acceleration(
             for r in range(6):
                 total += Jn[r, c] * (y1[r] + null_damping * y2[r])
             qdd[n, c] = total - null_damping * qdot[n, c]
-
-
-@numba.njit(cache=True)
-def dot(a: np.ndarray, b: np.ndarray) -> float:
-    """a . b of two vectors (numba's @ would need scipy's BLAS)."""
-    total = 0.0
-    for i in range(a.shape[0]):
-        total += a[i] * b[i]
-    return total
-
-
-@numba.njit(cache=True)
-def cholesky_solve(
-    A: np.ndarray, b: np.ndarray, out: np.ndarray, L: np.ndarray, work: np.ndarray
-) -> bool:
-    """Solve A out = b for symmetric positive definite A (A = L L^T, L and `work` (the
-    forward substitution) scratch arrays of A's shape and b's); False, with out
-    untouched, if A is not positive definite."""
-    if not cholesky_factor(A, L):
-        return False
-    cholesky_substitute(L, b, out, work)
-    return True
-
-
-@numba.njit(cache=True)
-def cholesky_factor(A: np.ndarray, L: np.ndarray) -> bool:
-    """L (lower triangular, zeros above) with A = L L^T, from A's lower triangle; False
-    if A is not positive definite."""
-    size = A.shape[0]
-    L[:] = 0.0
-    for i in range(size):
-        for j in range(i + 1):
-            s = A[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            if i == j:
-                if s <= 0.0:
-                    return False
-                L[i, i] = np.sqrt(s)
-            else:
-                L[i, j] = s / L[j, j]
-    return True
-
-
-@numba.njit(cache=True)
-def cholesky_substitute(L: np.ndarray, b: np.ndarray, out: np.ndarray, y: np.ndarray) -> None:
-    """out = (L L^T)^-1 b by forward (into y) then back substitution."""
-    size = L.shape[0]
-    for i in range(size):
-        s = b[i]
-        for k in range(i):
-            s -= L[i, k] * y[k]
-        y[i] = s / L[i, i]
-    for i in range(size - 1, -1, -1):
-        s = y[i]
-        for k in range(i + 1, size):
-            s -= L[k, i] * out[k]
-        out[i] = s / L[i, i]

@@ -17,14 +17,13 @@ import numba
 import numpy as np
 
 from torchrl_actionspaces.envs.base import clip_and_save
-from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.robot import JOINT_LIMIT_RAD
-from torchrl_actionspaces.transforms.base import (
+from torchrl_actionspaces.transforms.kernels import inverse_dynamics_torque
+from torchrl_actionspaces.transforms.model import KernelArrays, RobotState, read_quantities
+from torchrl_actionspaces.transforms.setpoints import (
     JointSetpointController,
-    KernelArrays,
-    RobotState,
-    inverse_dynamics_torque,
-    read_quantities,
+    critical_damping,
+    positive,
 )
 
 
@@ -65,24 +64,49 @@ class InverseDynamicsController(JointSetpointController):
             substeps=substeps,
             inverse_dynamics_form=inverse_dynamics_form,
         )
-        if not kp > 0:
-            raise InputError(f"kp must be positive, got {kp}")
-        self.kp = float(kp)
-        self.kd = 2 * np.sqrt(self.kp) if kd is None else float(kd)
+        self.kp = positive("kp", kp)
+        self.kd = critical_damping(self.kp) if kd is None else float(kd)
 
     def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
         q_des, qd_des = setpoint
-        qdd = self.kp * (q_des - state.q) + self.kd * (qd_des - state.qdot)
-        return self.inverse_dynamics(state, qdd)
+        u = np.empty_like(state.q)
+        inverse_dynamics_law(
+            q_des, qd_des, self.kp, self.kd, self.dt_damping, self.damping, state.H,
+            state.bias, state.q, state.qdot, u,
+        )  # fmt: skip
+        return u
 
     def fused_torque(
         self, setpoint: tuple[np.ndarray, ...], arrays: KernelArrays, torque: tuple
     ) -> bool:
         q_des, qd_des = setpoint
         return inverse_dynamics_substep(
-            q_des, qd_des, self.kp, self.kd, self._dt_damping, self.damping, arrays.model,
+            q_des, qd_des, self.kp, self.kd, self.dt_damping, self.damping, arrays.model,
             arrays.gravity_model, arrays.outputs, arrays.q, arrays.qdot, arrays.u, torque,
         )  # fmt: skip
+
+
+@numba.njit(cache=True)
+def inverse_dynamics_law(
+    q_des: np.ndarray,
+    qd_des: np.ndarray,
+    kp: float,
+    kd: float,
+    dt_damping: np.ndarray,
+    damping: np.ndarray,
+    H: np.ndarray,
+    bias: np.ndarray,
+    q: np.ndarray,
+    qdot: np.ndarray,
+    u: np.ndarray,
+) -> None:
+    """qdd* = Kp (q_des - q) + Kd (qd_des - qdot) (rad/s^2; Kp s^-2, Kd s^-1), then
+    u = ID(qdd*) (`inverse_dynamics_torque`, N m), per env."""
+    qdd = np.empty_like(u)
+    for n in range(u.shape[0]):
+        for j in range(u.shape[1]):
+            qdd[n, j] = kp * (q_des[n, j] - q[n, j]) + kd * (qd_des[n, j] - qdot[n, j])
+    inverse_dynamics_torque(H, dt_damping, qdd, bias, damping, qdot, u)
 
 
 @numba.njit(cache=True)
@@ -101,13 +125,11 @@ def inverse_dynamics_substep(
     u: np.ndarray,
     torque: tuple,
 ) -> bool:
-    """A substep's torque, applied: H and C + G read from the worlds, qdd* = Kp (q_des -
-    q) + Kd (qd_des - qdot), u = ID(qdd*) (`inverse_dynamics_torque`), ctrl = clip(u)
-    (`clip_and_save` of the base env's `torque` arrays); whether any world is finished."""
+    """A substep's torque, applied: H and C + G read from the worlds, u =
+    `inverse_dynamics_law`, ctrl = clip(u) (`clip_and_save` of the base env's `torque`
+    arrays); whether any world is finished."""
     read_quantities(model, gravity_model, outputs)
-    qdd = np.empty_like(u)
-    for n in range(u.shape[0]):
-        for j in range(u.shape[1]):
-            qdd[n, j] = kp * (q_des[n, j] - q[n, j]) + kd * (qd_des[n, j] - qdot[n, j])
-    inverse_dynamics_torque(outputs[0], dt_damping, qdd, outputs[1], damping, qdot, u)
+    inverse_dynamics_law(
+        q_des, qd_des, kp, kd, dt_damping, damping, outputs[0], outputs[1], q, qdot, u
+    )
     return clip_and_save(u, *torque)

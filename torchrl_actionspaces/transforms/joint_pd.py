@@ -20,12 +20,13 @@ import numpy as np
 from torchrl_actionspaces.envs.base import clip_and_save
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.robot import JOINT_LIMIT_RAD, NUM_JOINTS
-from torchrl_actionspaces.transforms.base import (
-    JointSetpointController,
+from torchrl_actionspaces.transforms.model import (
+    NO_ROWS,
     KernelArrays,
     RobotState,
     read_quantities,
 )
+from torchrl_actionspaces.transforms.setpoints import JointSetpointController
 
 KP_PER_KG = 0.27
 KD_DT_S = 0.01
@@ -87,8 +88,12 @@ class JointPDController(JointSetpointController):
 
     def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
         q_des, qd_des = setpoint
-        u = self.kp * (q_des - state.q) + self.kd * (qd_des - state.qdot)
-        return u + state.gravity if self.gravity_compensation else u
+        u = np.empty_like(state.q)
+        G = state.gravity if self.gravity_compensation else NO_ROWS
+        joint_pd_law(
+            q_des, qd_des, self.kp, self.kd, self.gravity_compensation, state.q, state.qdot, G, u
+        )
+        return u
 
     def fused_torque(
         self, setpoint: tuple[np.ndarray, ...], arrays: KernelArrays, torque: tuple
@@ -98,6 +103,27 @@ class JointPDController(JointSetpointController):
             q_des, qd_des, self.kp, self.kd, self.gravity_compensation, arrays.model,
             arrays.gravity_model, arrays.outputs, arrays.q, arrays.qdot, arrays.u, torque,
         )  # fmt: skip
+
+
+@numba.njit(cache=True)
+def joint_pd_law(
+    q_des: np.ndarray,
+    qd_des: np.ndarray,
+    kp: np.ndarray,
+    kd: np.ndarray,
+    gravity_compensation: bool,
+    q: np.ndarray,
+    qdot: np.ndarray,
+    G: np.ndarray,
+    u: np.ndarray,
+) -> None:
+    """u = Kp (q_des - q) + Kd (qd_des - qdot) (+ G with gravity compensation) (N m),
+    per env; Kp (N m/rad) and Kd (N m s/rad) per joint."""
+    for n in range(u.shape[0]):
+        for j in range(u.shape[1]):
+            u[n, j] = kp[j] * (q_des[n, j] - q[n, j]) + kd[j] * (qd_des[n, j] - qdot[n, j])
+            if gravity_compensation:
+                u[n, j] = u[n, j] + G[n, j]
 
 
 @numba.njit(cache=True)
@@ -115,14 +141,9 @@ def joint_pd_substep(
     u: np.ndarray,
     torque: tuple,
 ) -> bool:
-    """A substep's torque, applied: u = Kp (q_des - q) + Kd (qd_des - qdot) (+ G, read
-    from the worlds, with gravity compensation), ctrl = clip(u) (`clip_and_save` of the
-    base env's `torque` arrays); whether any world is finished."""
+    """A substep's torque, applied: G read from the worlds, u = `joint_pd_law`, ctrl =
+    clip(u) (`clip_and_save` of the base env's `torque` arrays); whether any world is
+    finished."""
     read_quantities(model, gravity_model, outputs)
-    G = outputs[5]
-    for n in range(u.shape[0]):
-        for j in range(u.shape[1]):
-            u[n, j] = kp[j] * (q_des[n, j] - q[n, j]) + kd[j] * (qd_des[n, j] - qdot[n, j])
-            if gravity_compensation:
-                u[n, j] = u[n, j] + G[n, j]
+    joint_pd_law(q_des, qd_des, kp, kd, gravity_compensation, q, qdot, outputs[5], u)
     return clip_and_save(u, *torque)

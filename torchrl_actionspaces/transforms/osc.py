@@ -26,90 +26,83 @@ acceleration of least norm J+ f, OSC the one of least kinetic energy Jbar f.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numba
 import numpy as np
 
-from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.rotations import log_relative
-from torchrl_actionspaces.transforms.base import PoseSetpointController, RobotState
-from torchrl_actionspaces.transforms.impedance import cholesky_factor, cholesky_substitute, dot
+from torchrl_actionspaces.transforms.kernels import (
+    add_bias_and_damping,
+    cholesky_factor,
+    cholesky_substitute,
+    discrete_inertia,
+    dot,
+    task_space_acceleration,
+)
+from torchrl_actionspaces.transforms.model import RobotState
+from torchrl_actionspaces.transforms.setpoints import (
+    STIFFNESS,
+    PoseSetpointController,
+    positive,
+    task_gains,
+)
 
 
 class OperationalSpaceController(PoseSetpointController):
     """Policy action -> tool-site pose delta, tracked through the task-space inertia.
 
     Args:
-        position_scale_m, rotation_scale_rad, position_frame, velocity_setpoints: the
-            setpoint, as for `ImpedanceController` (defaults: the task's).
-        bound: action bound, policy units (PPO default 1; SAC (1.67 x3, 0.6 x3)).
         stiffness: K diagonal (s^-2), 6 numbers. damping: B diagonal (s^-1), default
-            2 sqrt(K). null_damping_s: B_null (s^-1).
+            2 sqrt(K).
         inertia_damping: lambda added to J Hd^-1 J^T before inverting it (kg^-1).
+        **pose: the setpoint's settings, as for `ImpedanceController`
+            (`PoseSetpointController`).
     """
 
     def __init__(
         self,
         *,
-        position_scale_m: float | None = None,
-        rotation_scale_rad: float | None = None,
-        position_frame: str | None = None,
-        bound: float | np.ndarray = 1.0,
-        stiffness: np.ndarray = (2.0, 2.0, 2.0, 6.0, 6.0, 6.0),
+        stiffness: np.ndarray = STIFFNESS,
         damping: np.ndarray | None = None,
-        null_damping_s: float = 1.0,
         inertia_damping: float = 1e-4,
-        velocity_setpoints: bool = False,
-        mass_scale: float = 1.0,
-        substeps: int = 10,
+        **pose: Any,
     ) -> None:
-        super().__init__(
-            position_scale_m=position_scale_m,
-            rotation_scale_rad=rotation_scale_rad,
-            position_frame=position_frame,
-            velocity_setpoints=velocity_setpoints,
-            bound=bound,
-            needs=frozenset({"mass_matrix", "bias", "jacobian"}),
-            mass_scale=mass_scale,
-            substeps=substeps,
-        )
-        if not inertia_damping > 0:
-            raise InputError(f"inertia_damping must be positive, got {inertia_damping}")
-        self.stiffness = np.broadcast_to(np.asarray(stiffness, dtype=float), (6,)).copy()
-        self.damping_gain = (
-            2 * np.sqrt(self.stiffness)
-            if damping is None
-            else np.broadcast_to(np.asarray(damping, dtype=float), (6,)).copy()
-        )
-        self.null_damping_s = float(null_damping_s)
-        self.inertia_damping = float(inertia_damping)
+        super().__init__(**pose)
+        self.inertia_damping = positive("inertia_damping", inertia_damping)
+        self.stiffness, self.damping_gain = task_gains(stiffness, damping)
 
     def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
         n = state.q.shape[0]
         K = np.broadcast_to(self.stiffness, (n, 6))
         B = np.broadcast_to(self.damping_gain, (n, 6))
-        return operational_space_torque(
-            self, state, setpoint, K, B, self.inertia_damping, self.null_damping_s
-        )
+        return self.pose_torque(osc_law, self.inertia_damping, state, setpoint, K, B)
 
 
-def operational_space_torque(
-    ctrl: PoseSetpointController,
-    state: RobotState,
-    setpoint: tuple[np.ndarray, np.ndarray, np.ndarray],
+@numba.njit(cache=True)
+def osc_law(
+    setpoint: tuple,
     K: np.ndarray,
     B: np.ndarray,
     inertia_damping: float,
     null_damping_s: float,
-) -> np.ndarray:
-    """u (N m, (N, 7)) of the OSC law on `ctrl`'s model for the pose setpoint
-    (x_des, R_des, xd_des), with per-env gains K (s^-2) and B (s^-1), each (N, 6)."""
+    dt_damping: np.ndarray,
+    damping: np.ndarray,
+    H: np.ndarray,
+    bias: np.ndarray,
+    J: np.ndarray,
+    x: np.ndarray,
+    R: np.ndarray,
+    qdot: np.ndarray,
+    u: np.ndarray,
+) -> None:
+    """u = J^T Lambda f + (I - J^T Jbar^T) u_null (`task_torque`, with Hd = H + dt D:
+    `discrete_inertia`) + C + G + D qdot (`add_bias_and_damping`), N m, per env, for the
+    setpoint (x_des, R_des, xd_des)."""
     x_des, R_des, xd_des = setpoint
-    u = np.empty_like(state.qdot)
-    task_torque(
-        state.J, ctrl.discrete_mass_matrix(state), state.qdot, state.x, state.R,
-        x_des, R_des, xd_des, K, B, inertia_damping, null_damping_s, u,
-    )  # fmt: skip
-    return u + state.bias + ctrl.damping * state.qdot
+    Hd = np.empty_like(H)
+    discrete_inertia(H, dt_damping, Hd)
+    task_torque(J, Hd, qdot, x, R, x_des, R_des, xd_des, K, B, inertia_damping, null_damping_s, u)
+    add_bias_and_damping(u, bias, damping, qdot)
 
 
 @numba.njit(cache=True)
@@ -131,9 +124,10 @@ def task_torque(
     """u = J^T Lambda f + (I - J^T Jbar^T)(-B_null Hd qdot), each env (row n, gains K[n],
     B[n]), without C + G + D qdot:
 
-    f = K e + B (xd_des - J qdot); with Hd = L L^T, Z = L^-1 J^T and A = Z^T Z + lambda I
-    = Lambda^-1, and since Jbar^T Hd qdot = Lambda J qdot, u = J^T (w + B_null z) -
-    B_null Hd qdot with A w = f and A z = J qdot (Cholesky).
+    f = K e + B (xd_des - J qdot) (`task_space_acceleration`); with Hd = L L^T,
+    Z = L^-1 J^T and A = Z^T Z + lambda I = Lambda^-1, and since Jbar^T Hd qdot =
+    Lambda J qdot, u = J^T (w + B_null z) - B_null Hd qdot with A w = f and A z = J qdot
+    (Cholesky).
     """
     e, xd, f = np.empty(6), np.empty(6), np.empty(6)
     w, z, work = np.empty(6), np.empty(6), np.empty(6)
@@ -141,13 +135,7 @@ def task_torque(
     Z, A = np.empty((7, 6)), np.empty((6, 6))
     for n in range(J.shape[0]):
         Jn = J[n]
-        for r in range(6):
-            xd[r] = dot(Jn[r], qdot[n])
-        for r in range(3):
-            e[r] = x_des[n, r] - x[n, r]
-        log_relative(R_des[n], R[n], e[3:], product)
-        for r in range(6):
-            f[r] = K[n, r] * e[r] + B[n, r] * (xd_des[n, r] - xd[r])
+        task_space_acceleration(n, J, qdot, x, R, x_des, R_des, xd_des, K, B, xd, e, f, product)
         cholesky_factor(Hd[n], L)  # a mass matrix: positive definite
         for c in range(6):  # Z[:, c] = L^-1 J[c]
             for i in range(7):

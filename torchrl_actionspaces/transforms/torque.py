@@ -15,8 +15,9 @@ import numpy as np
 
 from torchrl_actionspaces.envs.base import clip_and_save
 from torchrl_actionspaces.robot import NUM_JOINTS
-from torchrl_actionspaces.transforms.base import (
-    ControllerTransform,
+from torchrl_actionspaces.transforms.base import ControllerTransform
+from torchrl_actionspaces.transforms.model import (
+    NO_ROWS,
     KernelArrays,
     RobotState,
     read_quantities,
@@ -61,7 +62,10 @@ class TorqueController(ControllerTransform):
 
     def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
         (u_ff,) = setpoint
-        return u_ff + state.gravity if self.gravity_compensation else u_ff.copy()
+        u = np.empty_like(u_ff)
+        G = state.gravity if self.gravity_compensation else NO_ROWS
+        torque_law(u_ff, self.gravity_compensation, G, u)
+        return u
 
     def fused_torque(
         self, setpoint: tuple[np.ndarray, ...], arrays: KernelArrays, torque: tuple
@@ -74,6 +78,14 @@ class TorqueController(ControllerTransform):
 
 
 @numba.njit(cache=True)
+def torque_law(u_ff: np.ndarray, gravity_compensation: bool, G: np.ndarray, u: np.ndarray) -> None:
+    """u = u_ff (+ G with gravity compensation) (N m), per env."""
+    for n in range(u.shape[0]):
+        for j in range(u.shape[1]):
+            u[n, j] = u_ff[n, j] + G[n, j] if gravity_compensation else u_ff[n, j]
+
+
+@numba.njit(cache=True)
 def torque_substep(
     u_ff: np.ndarray,
     gravity_compensation: bool,
@@ -83,12 +95,9 @@ def torque_substep(
     u: np.ndarray,
     torque: tuple,
 ) -> bool:
-    """A substep's torque, applied: u = u_ff (+ G, read from the worlds, with gravity
-    compensation), ctrl = clip(u) (`clip_and_save` of the base env's `torque` arrays);
-    whether any world is finished."""
+    """A substep's torque, applied: G read from the worlds, u = `torque_law`, ctrl =
+    clip(u) (`clip_and_save` of the base env's `torque` arrays); whether any world is
+    finished."""
     read_quantities(model, gravity_model, outputs)
-    G = outputs[5]
-    for n in range(u.shape[0]):
-        for j in range(u.shape[1]):
-            u[n, j] = u_ff[n, j] + G[n, j] if gravity_compensation else u_ff[n, j]
+    torque_law(u_ff, gravity_compensation, outputs[5], u)
     return clip_and_save(u, *torque)

@@ -30,12 +30,20 @@ damping is the paper's 1e-6); OSC's damped Lambda bounds it more tightly.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.transforms.base import PoseSetpointController, RobotState
-from torchrl_actionspaces.transforms.impedance import impedance_acceleration
-from torchrl_actionspaces.transforms.osc import operational_space_torque
+from torchrl_actionspaces.transforms.impedance import impedance_law
+from torchrl_actionspaces.transforms.model import RobotState
+from torchrl_actionspaces.transforms.osc import osc_law
+from torchrl_actionspaces.transforms.setpoints import (
+    PoseSetpointController,
+    critical_damping,
+    positive,
+    six,
+)
 
 LAWS = ("impedance", "osc")
 STIFFNESS_MIN = (0.2, 0.2, 0.2, 0.6, 0.6, 0.6)
@@ -46,64 +54,40 @@ class VariableImpedanceController(PoseSetpointController):
     """Policy action -> tool-site pose delta and stiffness, tracked by `law`.
 
     Args:
-        position_scale_m, rotation_scale_rad, position_frame, velocity_setpoints: the
-            setpoint, as for `ImpedanceController` (defaults: the task's).
-        bound: action bound, policy units: one number or one per pose number (the
-            stiffness numbers' bound is then 1, the domain of the map), or one per
-            action number.
         stiffness_min, stiffness_max: K_min, K_max (s^-2), 6 numbers each.
         law: "impedance" (J+ and inverse dynamics) or "osc" (task-space inertia).
-        null_damping_s: B_null (s^-1). pinv_damping: the impedance law's J+ damping.
+        pinv_damping: the impedance law's J+ damping.
         inertia_damping: OSC's lambda (kg^-1).
+        **pose: the setpoint's settings, as for `ImpedanceController`
+            (`PoseSetpointController`); `bound` one number or one per pose number (the
+            stiffness numbers' bound is then 1, the domain of the map), or one per
+            action number.
     """
+
+    extra_dim = 6  # the stiffness part a_K
 
     def __init__(
         self,
         *,
-        position_scale_m: float | None = None,
-        rotation_scale_rad: float | None = None,
-        position_frame: str | None = None,
-        bound: float | np.ndarray = 1.0,
         stiffness_min: np.ndarray = STIFFNESS_MIN,
         stiffness_max: np.ndarray = STIFFNESS_MAX,
         law: str = "impedance",
-        null_damping_s: float = 1.0,
         pinv_damping: float = 1e-6,
         inertia_damping: float = 1e-4,
-        velocity_setpoints: bool = False,
-        mass_scale: float = 1.0,
-        substeps: int = 10,
+        **pose: Any,
     ) -> None:
         if law not in LAWS:
             raise InputError(f"law must be one of {LAWS}, got {law!r}")
-        pose_dim = 12 if velocity_setpoints else 6
-        bound = np.asarray(bound, dtype=np.float64)
-        if bound.size != pose_dim + 6:
-            bound = np.concatenate([np.broadcast_to(bound, (pose_dim,)), np.ones(6)])
-        super().__init__(
-            position_scale_m=position_scale_m,
-            rotation_scale_rad=rotation_scale_rad,
-            position_frame=position_frame,
-            velocity_setpoints=velocity_setpoints,
-            bound=bound,
-            needs=frozenset({"mass_matrix", "bias", "jacobian"}),
-            mass_scale=mass_scale,
-            substeps=substeps,
-            extra_dim=6,
-        )
-        k_min = np.broadcast_to(np.asarray(stiffness_min, dtype=float), (6,)).copy()
-        k_max = np.broadcast_to(np.asarray(stiffness_max, dtype=float), (6,)).copy()
+        super().__init__(**pose)
+        k_min, k_max = six(stiffness_min), six(stiffness_max)
         if not ((k_min > 0).all() and (k_max > k_min).all() and np.isfinite(k_max).all()):
             raise InputError(
                 f"need 0 < stiffness_min < stiffness_max, finite; got {k_min} and {k_max}"
             )
         self.stiffness_min, self.stiffness_max = k_min, k_max
         self.law = law
-        self.null_damping_s = float(null_damping_s)
         self.pinv_damping = float(pinv_damping)
-        if not inertia_damping > 0:
-            raise InputError(f"inertia_damping must be positive, got {inertia_damping}")
-        self.inertia_damping = float(inertia_damping)
+        self.inertia_damping = positive("inertia_damping", inertia_damping)
 
     def stiffness(self, a_K: np.ndarray) -> np.ndarray:
         """K = K_min (K_max / K_min)^((a_K + 1) / 2) (s^-2) for a_K in [-1, 1], (N, 6)."""
@@ -111,14 +95,13 @@ class VariableImpedanceController(PoseSetpointController):
 
     def setpoint(self, action: np.ndarray, state: RobotState) -> tuple[np.ndarray, ...]:
         K = self.stiffness(action[:, self.pose_dim :])
-        return (*self.pose_setpoint(action, state), K, 2 * np.sqrt(K))
+        return (*self.pose_setpoint(action, state), K, critical_damping(K))
 
     def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
         x_des, R_des, xd_des, K, B = setpoint
-        pose = (x_des, R_des, xd_des)
-        if self.law == "osc":
-            return operational_space_torque(
-                self, state, pose, K, B, self.inertia_damping, self.null_damping_s
-            )
-        qdd = impedance_acceleration(state, pose, K, B, self.pinv_damping, self.null_damping_s)
-        return self.inverse_dynamics(state, qdd)
+        law, regularisation = (
+            (osc_law, self.inertia_damping)
+            if self.law == "osc"
+            else (impedance_law, self.pinv_damping)
+        )
+        return self.pose_torque(law, regularisation, state, (x_des, R_des, xd_des), K, B)
