@@ -12,7 +12,6 @@ import torch
 from tensordict import TensorDict
 from test_recipes import SCRIPTS, SMALL, read_episodes, recipe, run
 
-import torchrl_actionspaces.algorithms.ppo as ppo_module
 from torchrl_actionspaces import make_env
 from torchrl_actionspaces.algorithms.ppo import ppo_agents_loss
 from torchrl_actionspaces.envs.hammer import INITIAL_Q
@@ -73,7 +72,7 @@ def test_training_continues_through_divergence(tmp_path, monkeypatch, name):
         counted.append(batch["advantage"].shape[1] if mask is None else int(mask.sum()))
         return ppo_agents_loss(agents, batch, **kwargs)
 
-    monkeypatch.setattr(ppo_module, "ppo_agents_loss", recording_loss)
+    monkeypatch.setattr(recipe("ppo"), "ppo_agents_loss", recording_loss)
     summary = run(
         name,
         tmp_path,
