@@ -21,13 +21,12 @@ import statistics
 import tempfile
 import time
 from collections.abc import Iterator
-from pathlib import Path
 
 import torch
 
 from torchrl_actionspaces import make
+from torchrl_actionspaces.recipes import RECIPES
 
-RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 BUILD_COLLECTOR = make.make_collector
 
 

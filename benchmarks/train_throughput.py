@@ -27,7 +27,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 from unittest import mock
 
 import gymnasium
@@ -38,9 +37,8 @@ from torch import nn
 
 import torchrl_actionspaces.gymnasium_envs as gym_envs
 from torchrl_actionspaces.algorithms.sac import CompiledSACUpdate
+from torchrl_actionspaces.recipes import RECIPES
 from torchrl_actionspaces.runs import code_version
-
-RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 
 
 class TimedCompiledUpdate(CompiledSACUpdate):
