@@ -15,7 +15,7 @@ from torchrl_actionspaces.envs import PushingEnv
 from torchrl_actionspaces.envs.peg_insertion import site_pose_ik
 from torchrl_actionspaces.envs.pushing import INITIAL_Q
 from torchrl_actionspaces.make import make_training_env
-from torchrl_actionspaces.recipes import config_path
+from torchrl_actionspaces.recipes import RECIPES
 from torchrl_actionspaces.robot import robot_model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -223,7 +223,7 @@ def _replay(plan: dict, overrides: list[str]) -> tuple[float, float]:
     """(return, score) of one episode of `plan`'s actions on the PPO training env the
     planner ran (`overrides`: pushing, impedance, profile=released), one world."""
     overrides = [o for o in overrides if not o.startswith("num_envs=")]
-    cfg = load_config(config_path("ppo"), [*overrides, "num_envs=1"], algorithm="ppo")
+    cfg = load_config(RECIPES / "ppo.yaml", [*overrides, "num_envs=1"], algorithm="ppo")
     env = make_training_env(cfg, "ppo")
     total, td = 0.0, env.reset()
     low, high = env.action_spec.space.low, env.action_spec.space.high
