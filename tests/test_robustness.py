@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from torchrl_actionspaces import robustness
+from torchrl_actionspaces.analysis import robustness as analysis_robustness
 from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.evaluate import evaluation_env
 from torchrl_actionspaces.export import FORMAT
@@ -104,3 +105,42 @@ def test_an_unknown_perturbation_and_a_missing_scale_are_refused():
         robustness.perturbed_config(cfg, "gravity x2")
     with pytest.raises(ValueError, match="observation scale"):
         robustness.perturbed_config(cfg, "observation noise 1%")
+
+
+def evaluation(task: str, controller: str, seed: int, scores: dict[str, float]) -> dict:
+    """An evaluation JSON as `evaluate_grid` writes it, with these mean scores."""
+    return {
+        "actor": f"ppo_{task}_{controller}_seed{seed}.json", "algorithm": "ppo", "task": task,
+        "controller": controller, "seed": seed, "episodes": 2,
+        "perturbations": {
+            name: {"mean_score": value, "unstable_episodes": 0, "scores": [value, value]}
+            for name, value in scores.items()
+        },
+    }  # fmt: skip
+
+
+def test_the_results_are_each_seeds_ratio_to_nominal_averaged_over_seeds(tmp_path):
+    """Seeds scoring 0.9/1.0, 0.6/0.8 and 0.5/1.0 (perturbed/nominal) give the mean
+    ratio (0.9 + 0.75 + 0.5) / 3 with an interval around it; nominal reads 1.00 [1.00,
+    1.00]; the figure is written, the same bytes twice."""
+    evals = tmp_path / "evals"
+    evals.mkdir()
+    pairs = [(0.9, 1.0), (0.6, 0.8), (0.5, 1.0)]
+    for seed, (perturbed, nominal) in enumerate(pairs):
+        for controller in ("impedance", "torque"):
+            scores = {"nominal": nominal, "payload 1 kg": perturbed}
+            entry = evaluation("hammer", controller, seed, scores)
+            (evals / entry["actor"]).write_text(json.dumps(entry))
+    written = analysis_robustness.write_results(evals, tmp_path / "out")
+    table = (tmp_path / "out" / "robustness_hammer.md").read_text()
+    (row,) = [line for line in table.splitlines() if line.startswith("| impedance")]
+    nominal, payload = row.split(" | ")[1:3]
+    assert row.startswith("| impedance (3) | ") and nominal == "1.00 [1.00, 1.00]"
+    mean = np.mean([p / n for p, n in pairs])
+    assert payload.startswith(f"{mean:.2f} [")
+    low, high = (float(x) for x in payload.split("[")[1].rstrip(" |").rstrip("]").split(", "))
+    assert low < mean < high
+    figure = tmp_path / "out" / "robustness_hammer.png"
+    first = figure.read_bytes()
+    analysis_robustness.write_results(evals, tmp_path / "out")
+    assert figure in written and figure.read_bytes() == first

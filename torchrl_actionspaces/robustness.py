@@ -123,7 +123,12 @@ def evaluate_grid(
     with tqdm(total=len(actors) * len(names), desc="perturbed episodes", unit="eval") as bar:
         for path in actors:
             spec = load_actor(path).spec
-            entry = {"actor": path.name, "episodes": episodes, "perturbations": {}}
+            entry = {
+                "actor": path.name,
+                **{key: spec[key] for key in ("algorithm", "task", "controller", "seed")},
+                "episodes": episodes,
+                "perturbations": {},
+            }
             for name in names:
                 if name == "nominal":
                     result = nominal[path]

@@ -1,0 +1,139 @@
+"""The robustness grid's results: per task, each action space's score under each
+perturbation relative to its nominal score, over seeds.
+
+    python -m torchrl_actionspaces.analysis.robustness EVALUATIONS --out DIR
+
+Reads the evaluations `torchrl_actionspaces.robustness` writes (one JSON per actor) and
+writes, per task, `robustness_<task>.md` (action space x perturbation: the mean over
+seeds of r = score(perturbed) / score(nominal), each seed's mean score over its
+episodes, with a 95% percentile-bootstrap interval of that mean over seeds) and
+`robustness_<task>.png` (the same as a heatmap).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from torchrl_actionspaces.analysis.curves import save_figure  # noqa: E402
+from torchrl_actionspaces.cli import run_cli  # noqa: E402
+from torchrl_actionspaces.errors import MissingInputError  # noqa: E402
+from torchrl_actionspaces.measure import bootstrap_interval  # noqa: E402
+from torchrl_actionspaces.registry import CONTROLLERS, controller_label  # noqa: E402
+from torchrl_actionspaces.robustness import GRID  # noqa: E402
+
+Relative = dict[tuple[str, str], tuple[float, float, float, int]]  # mean, low, high, seeds
+
+
+def read_evaluations(path: Path) -> list[dict]:
+    """Every evaluation JSON under `path` (those with "perturbations")."""
+    found = [json.loads(p.read_text()) for p in sorted(path.glob("*.json"))]
+    found = [entry for entry in found if "perturbations" in entry]
+    if not found:
+        raise MissingInputError(f"no robustness evaluation under {path}")
+    return found
+
+
+def relative_scores(entries: list[dict], task: str) -> Relative:
+    """{(controller, perturbation): (mean r over seeds, 95% interval, seeds)} of `task`."""
+    ratios: dict[tuple[str, str], list[float]] = {}
+    for entry in entries:
+        if entry["task"] != task:
+            continue
+        scores = entry["perturbations"]
+        nominal = scores["nominal"]["mean_score"]
+        for name, result in scores.items():
+            ratio = result["mean_score"] / nominal if nominal > 0 else np.nan
+            ratios.setdefault((entry["controller"], name), []).append(ratio)
+    out = {}
+    for key, values in ratios.items():
+        values = np.array(values)
+        low, high = bootstrap_interval(values, np.mean)
+        out[key] = (float(values.mean()), low, high, len(values))
+    return out
+
+
+def ordered(relative: Relative) -> tuple[list[str], list[str]]:
+    """The controllers (registry order) and perturbations (GRID order) present."""
+    controllers = [c for c in CONTROLLERS if any(key[0] == c for key in relative)]
+    names = [n for n in GRID if any(key[1] == n for key in relative)]
+    return controllers, names
+
+
+def relative_markdown(relative: Relative, task: str) -> str:
+    """The table: a row per action space, a column per perturbation."""
+    controllers, names = ordered(relative)
+    lines = [
+        f"| {task} | " + " | ".join(names) + " |",
+        "|" + "---|" * (len(names) + 1),
+    ]
+    for controller in controllers:
+        cells = []
+        for name in names:
+            mean, low, high, _ = relative.get((controller, name), (np.nan,) * 3 + (0,))
+            cells.append("-" if np.isnan(mean) else f"{mean:.2f} [{low:.2f}, {high:.2f}]")
+        seeds = max(relative.get((controller, n), (0, 0, 0, 0))[3] for n in names)
+        lines.append(f"| {controller_label(controller)} ({seeds}) | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Score under the perturbation / nominal score, mean over seeds (seeds in brackets "
+        "after the action space) [95% bootstrap interval of the mean].",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def plot_relative(relative: Relative, task: str, path: Path) -> Path:
+    """The table as a heatmap (1 = as nominal)."""
+    controllers, names = ordered(relative)
+    grid = np.array([[relative.get((c, n), (np.nan,))[0] for n in names] for c in controllers])
+    fig, ax = plt.subplots(figsize=(1.0 + 0.75 * len(names), 1.0 + 0.5 * len(controllers)))
+    image = ax.imshow(grid, cmap="RdYlGn", vmin=0.0, vmax=1.2, aspect="auto")
+    for (i, j), value in np.ndenumerate(grid):
+        if not np.isnan(value):
+            ax.text(j, i, f"{value:.2f}", ha="center", va="center", fontsize=8)
+    ax.set_xticks(range(len(names)), names, rotation=45, ha="right", fontsize=8)
+    ax.set_yticks(range(len(controllers)), [controller_label(c) for c in controllers])
+    ax.set_title(f"{task}: score / nominal score (mean over seeds)")
+    fig.colorbar(image, ax=ax)
+    fig.tight_layout()
+    return save_figure(fig, [path])[0]
+
+
+def write_results(evaluations: Path, out: Path, figures: bool = True) -> list[Path]:
+    """robustness_<task>.md (and .png with `figures`) for every task evaluated."""
+    entries = read_evaluations(evaluations)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for task in sorted({entry["task"] for entry in entries}):
+        relative = relative_scores(entries, task)
+        table = out / f"robustness_{task}.md"
+        table.write_text(relative_markdown(relative, task))
+        written.append(table)
+        if figures:
+            written.append(plot_relative(relative, task, out / f"robustness_{task}.png"))
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m torchrl_actionspaces.analysis.robustness",
+        description=__doc__.split("\n\n")[0],
+    )
+    parser.add_argument("evaluations", type=Path, help="the robustness evaluations' folder")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--no-figures", action="store_true", help="write the tables only")
+    args = parser.parse_args(argv)
+    for path in write_results(args.evaluations, args.out, figures=not args.no_figures):
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    run_cli(main)
