@@ -29,7 +29,7 @@ from tqdm import tqdm
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.errors import MissingInputError
 from torchrl_actionspaces.evaluate import evaluate_policy
-from torchrl_actionspaces.export import load_actor
+from torchrl_actionspaces.export import Actor, load_actor
 from torchrl_actionspaces.policy import LoadedPolicy
 
 # name -> (config section, key, value); "observation_noise" values are fractions of the
@@ -82,9 +82,12 @@ class Recorder:
         return self.policy(observation, deterministic)
 
 
-def agent_of(path: Path, cfg: dict | None = None, policy: Callable | None = None) -> LoadedPolicy:
-    """An exported actor as the evaluator's agent, with config `cfg` (default: its own)."""
-    actor = load_actor(path)
+def agent_of(
+    path: Path, cfg: dict | None = None, policy: Callable | None = None, actor: Actor | None = None
+) -> LoadedPolicy:
+    """The exported actor at `path` (`actor`: already loaded from it) as the evaluator's
+    agent, with config `cfg` (default: its own) and `policy` (default: the actor)."""
+    actor = actor or load_actor(path)
     spec = actor.spec
     return LoadedPolicy(
         spec["seed"],
@@ -96,12 +99,15 @@ def agent_of(path: Path, cfg: dict | None = None, policy: Callable | None = None
     )
 
 
-def nominal_observations(path: Path, episodes: int) -> tuple[str, torch.Tensor, dict]:
-    """The task of the actor at `path`, the observations it is given in its nominal
-    episodes, and their evaluation."""
-    actor = load_actor(path)
+def nominal_observations(
+    path: Path, episodes: int, actor: Actor | None = None
+) -> tuple[str, torch.Tensor, dict]:
+    """The task of the actor at `path` (`actor`: already loaded), the observations it is
+    given in its nominal episodes, and their evaluation."""
+    actor = actor or load_actor(path)
     recorder = Recorder(actor)
-    result, _ = evaluate_policy(agent_of(path, policy=recorder), episodes, deterministic=True)
+    agent = agent_of(path, policy=recorder, actor=actor)
+    result, _ = evaluate_policy(agent, episodes, deterministic=True)
     return actor.spec["task"], torch.cat(recorder.observations), result
 
 
@@ -112,17 +118,18 @@ def evaluate_grid(
     writes out/<actor>.json each and out/observation_scale.json; returns them by actor."""
     names = list(GRID) if names is None else names
     out.mkdir(parents=True, exist_ok=True)
+    loaded = {path: load_actor(path) for path in actors}
     observations: dict[str, list[torch.Tensor]] = {}
     nominal = {}
     for path in tqdm(actors, desc="nominal episodes", unit="policy"):
-        task, seen, nominal[path] = nominal_observations(path, episodes)
+        task, seen, nominal[path] = nominal_observations(path, episodes, loaded[path])
         observations.setdefault(task, []).append(seen)
     scale = {task: torch.cat(seen).double().std(0).tolist() for task, seen in observations.items()}
     (out / SCALE_FILE).write_text(json.dumps(scale, indent=1) + "\n")
     results = {}
     with tqdm(total=len(actors) * len(names), desc="perturbed episodes", unit="eval") as bar:
         for path in actors:
-            spec = load_actor(path).spec
+            spec = loaded[path].spec
             entry = {
                 "actor": path.name,
                 **{key: spec[key] for key in ("algorithm", "task", "controller", "seed")},
@@ -134,7 +141,8 @@ def evaluate_grid(
                     result = nominal[path]
                 else:
                     cfg = perturbed_config(spec["config"], name, scale[spec["task"]])
-                    result, _ = evaluate_policy(agent_of(path, cfg), episodes, deterministic=True)
+                    agent = agent_of(path, cfg, actor=loaded[path])
+                    result, _ = evaluate_policy(agent, episodes, deterministic=True)
                 entry["perturbations"][name] = {
                     "mean_score": result["mean_score"],
                     "unstable_episodes": result["unstable_episodes"],
