@@ -12,6 +12,7 @@ import torch
 from torchrl_actionspaces import robustness
 from torchrl_actionspaces.analysis import robustness as analysis_robustness
 from torchrl_actionspaces.config import load_config
+from torchrl_actionspaces.errors import MissingInputError
 from torchrl_actionspaces.evaluate import evaluation_env
 from torchrl_actionspaces.export import FORMAT
 from torchrl_actionspaces.recipes import RECIPES
@@ -91,12 +92,40 @@ def test_the_grid_evaluation_matches_the_evaluator_and_measures_the_noise_scale(
     direct, _ = robustness.evaluate_policy(robustness.agent_of(actor), 2, deterministic=True)
     task, seen, _ = robustness.nominal_observations(actor, 2)
     assert [round(s, 4) for s in direct["scores"]] == entry["perturbations"]["nominal"]["scores"]
-    scale = json.loads((out / robustness.SCALE_FILE).read_text())[task]
+    pooled = json.loads((out / robustness.SCALE_FILE).read_text())[task]
+    assert pooled["actors"] == [actor.name] and pooled["episodes"] == 2
+    scale = pooled["std"]
     np.testing.assert_allclose(scale, seen.double().std(0).numpy())
     assert len(seen) == 2 * 30 and min(scale) >= 0 and max(scale) > 0  # 2 worlds x 30 steps
     cfg = robustness.perturbed_config(json.loads(actor.read_text())["config"], names[2], scale)
     noisy, _ = robustness.evaluate_policy(robustness.agent_of(actor, cfg), 2, deterministic=True)
     assert [round(s, 4) for s in noisy["scores"]] == entry["perturbations"][names[2]]["scores"]
+
+
+def test_an_interrupted_grid_resumes_and_a_changed_pool_starts_its_task_again(
+    tmp_path, monkeypatch
+):
+    """A rerun evaluates only the actor whose file is missing (its nominal row rerun from
+    the kept scale gives the same scores); a new actor of the task changes the pooled
+    scale, so every actor of that task is evaluated again."""
+    first = random_actor(tmp_path)
+    second = random_actor(tmp_path, controller="torque")
+    out = tmp_path / "out"
+    names = ["nominal", "observation noise 5%"]
+    full = robustness.evaluate_grid([first, second], out, 2, names)
+    (out / second.name).unlink()
+    evaluated = []
+    real = robustness.evaluate_actor
+    monkeypatch.setattr(
+        robustness, "evaluate_actor", lambda path, *a: evaluated.append(path.name) or real(path, *a)
+    )
+    again = robustness.evaluate_grid([first, second], out, 2, names)
+    assert evaluated == [second.name] and again == full
+    third = random_actor(tmp_path, controller="joint_pd")
+    robustness.evaluate_grid([first, second, third], out, 2, names)
+    assert evaluated == [second.name, first.name, second.name, third.name]
+    pooled = json.loads((out / robustness.SCALE_FILE).read_text())["hammer"]
+    assert pooled["actors"] == [first.name, second.name, third.name]
 
 
 def test_an_unknown_perturbation_and_a_missing_scale_are_refused():
@@ -144,3 +173,12 @@ def test_the_results_are_each_seeds_ratio_to_nominal_averaged_over_seeds(tmp_pat
     first = figure.read_bytes()
     analysis_robustness.write_results(evals, tmp_path / "out")
     assert figure in written and figure.read_bytes() == first
+
+
+def test_the_command_evaluates_the_named_tasks_only(tmp_path):
+    """`--tasks` keeps the named tasks' actors; a task with no actor is an error."""
+    random_actor(tmp_path)
+    out = tmp_path / "out"
+    with pytest.raises(MissingInputError, match="peg_insertion"):
+        robustness.main([str(tmp_path), "--out", str(out), "--tasks", "peg_insertion"])
+    assert not out.exists()

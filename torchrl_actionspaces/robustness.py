@@ -7,7 +7,8 @@ Reads every exported actor (`torchrl_actionspaces.export`: <name>.json and .pt) 
 ACTORS_DIR and evaluates it `--episodes` episodes with its mean action (evaluation seed
 0, the same start states in every column) in its own task and controller under each
 perturbation of `GRID`; writes OUT_DIR/<name>.json (mean score and the episodes' scores
-per perturbation) and OUT_DIR/observation_scale.json.
+per perturbation) and OUT_DIR/observation_scale.json. `--tasks hammer` evaluates one
+task's actors only. An interrupted evaluation resumes: rerun the same command.
 
 The observation noise is relative to each observation entry's scale: the standard
 deviation of that entry over every observation the task's policies are given in their
@@ -115,43 +116,81 @@ def evaluate_grid(
     actors: list[Path], out: Path, episodes: int, names: list[str] | None = None
 ) -> dict[str, dict]:
     """Evaluate every actor under every perturbation (`names`: default all of GRID);
-    writes out/<actor>.json each and out/observation_scale.json; returns them by actor."""
+    writes out/<actor>.json each and out/observation_scale.json; returns them by actor.
+
+    Resumes: a task whose scale was pooled from the same actors and episodes keeps it,
+    and an actor whose file holds the same episodes and perturbations is not rerun."""
     names = list(GRID) if names is None else names
     out.mkdir(parents=True, exist_ok=True)
     loaded = {path: load_actor(path) for path in actors}
-    observations: dict[str, list[torch.Tensor]] = {}
-    nominal = {}
-    for path in tqdm(actors, desc="nominal episodes", unit="policy"):
-        task, seen, nominal[path] = nominal_observations(path, episodes, loaded[path])
-        observations.setdefault(task, []).append(seen)
-    scale = {task: torch.cat(seen).double().std(0).tolist() for task, seen in observations.items()}
-    (out / SCALE_FILE).write_text(json.dumps(scale, indent=1) + "\n")
+    by_task: dict[str, list[Path]] = {}
+    for path in actors:
+        by_task.setdefault(loaded[path].spec["task"], []).append(path)
+    scale_file = out / SCALE_FILE
+    scales = json.loads(scale_file.read_text()) if scale_file.exists() else {}
     results = {}
-    with tqdm(total=len(actors) * len(names), desc="perturbed episodes", unit="eval") as bar:
-        for path in actors:
-            spec = loaded[path].spec
-            entry = {
-                "actor": path.name,
-                **{key: spec[key] for key in ("algorithm", "task", "controller", "seed")},
-                "episodes": episodes,
-                "perturbations": {},
-            }
-            for name in names:
-                if name == "nominal":
-                    result = nominal[path]
-                else:
-                    cfg = perturbed_config(spec["config"], name, scale[spec["task"]])
-                    agent = agent_of(path, cfg, actor=loaded[path])
-                    result, _ = evaluate_policy(agent, episodes, deterministic=True)
-                entry["perturbations"][name] = {
-                    "mean_score": result["mean_score"],
-                    "unstable_episodes": result["unstable_episodes"],
-                    "scores": [round(s, 4) for s in result["scores"]],
-                }
-                bar.update()
-            (out / path.name).write_text(json.dumps(entry) + "\n")
-            results[path.name] = entry
+    for task, paths in by_task.items():
+        pooled = {"episodes": episodes, "actors": [path.name for path in paths]}
+        kept = {key: scales.get(task, {}).get(key) for key in pooled} == pooled
+        nominal = {}
+        if not kept:
+            seen = []
+            for path in tqdm(paths, desc=f"{task}: nominal episodes", unit="policy"):
+                _, observations, nominal[path] = nominal_observations(path, episodes, loaded[path])
+                seen.append(observations)
+            scales[task] = {**pooled, "std": torch.cat(seen).double().std(0).tolist()}
+            scale_file.write_text(json.dumps(scales, indent=1) + "\n")
+        scale = scales[task]["std"]
+        for path in tqdm(paths, desc=f"{task}: perturbed episodes", unit="policy"):
+            previous = (
+                json.loads((out / path.name).read_text())
+                if kept and (out / path.name).exists()
+                else {}
+            )
+            if (
+                previous.get("episodes") == episodes
+                and list(previous.get("perturbations", {})) == names
+            ):
+                results[path.name] = previous
+                continue
+            results[path.name] = evaluate_actor(
+                path, loaded[path], episodes, names, scale, nominal.get(path)
+            )
+            (out / path.name).write_text(json.dumps(results[path.name]) + "\n")
     return results
+
+
+def evaluate_actor(
+    path: Path,
+    actor: Actor,
+    episodes: int,
+    names: list[str],
+    scale: list[float],
+    nominal: dict | None = None,
+) -> dict:
+    """The grid entry of one actor: each perturbation's mean score, unstable episodes and
+    scores (`nominal`: its nominal evaluation, if already run)."""
+    spec = actor.spec
+    entry = {
+        "actor": path.name,
+        **{key: spec[key] for key in ("algorithm", "task", "controller", "seed")},
+        "episodes": episodes,
+        "perturbations": {},
+    }
+    for name in names:
+        if name == "nominal" and nominal is not None:
+            result = nominal
+        else:
+            cfg = perturbed_config(spec["config"], name, scale)
+            result, _ = evaluate_policy(
+                agent_of(path, cfg, actor=actor), episodes, deterministic=True
+            )
+        entry["perturbations"][name] = {
+            "mean_score": result["mean_score"],
+            "unstable_episodes": result["unstable_episodes"],
+            "scores": [round(s, 4) for s in result["scores"]],
+        }
+    return entry
 
 
 def find_actors(root: Path) -> list[Path]:
@@ -173,9 +212,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("actors", type=Path, help="a folder of exported actors")
     parser.add_argument("--out", type=Path, required=True, help="where the evaluations go")
     parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--tasks", help="comma-separated tasks to evaluate (default: all found)")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    evaluate_grid(find_actors(args.actors), args.out, args.episodes)
+    actors = find_actors(args.actors)
+    if args.tasks:
+        tasks = args.tasks.split(",")
+        unknown = sorted(set(tasks) - {json.loads(p.read_text())["task"] for p in actors})
+        if unknown:
+            raise MissingInputError(
+                f"no exported actor of {', '.join(unknown)} under {args.actors}"
+            )
+        actors = [p for p in actors if json.loads(p.read_text())["task"] in tasks]
+    evaluate_grid(actors, args.out, args.episodes)
     print(f"wrote {args.out}")
     return 0
 
