@@ -152,15 +152,17 @@ def test_the_results_are_each_seeds_ratio_to_nominal_averaged_over_seeds(tmp_pat
     """Seeds scoring 0.9/1.0, 0.6/0.8 and 0.5/1.0 (perturbed/nominal) give the mean
     ratio (0.9 + 0.75 + 0.5) / 3 with an interval around it; nominal reads 1.00 [1.00,
     1.00]; the figure is written, the same bytes twice."""
-    evals = tmp_path / "evals"
-    evals.mkdir()
+    study = tmp_path / "study"
+    evals = study / "evaluations"
+    evals.mkdir(parents=True)
+    record(study / "nominal", "ppo/hammer/impedance", 0, 100_000)
     pairs = [(0.9, 1.0), (0.6, 0.8), (0.5, 1.0)]
     for seed, (perturbed, nominal) in enumerate(pairs):
         for controller in ("impedance", "torque"):
             scores = {"nominal": nominal, "payload 1 kg": perturbed}
             entry = evaluation("hammer", controller, seed, scores)
             (evals / entry["actor"]).write_text(json.dumps(entry))
-    written = analysis_robustness.write_results(evals, tmp_path / "out")
+    written = analysis_robustness.write_results(study, tmp_path / "out")
     table = (tmp_path / "out" / "robustness_hammer.md").read_text()
     (row,) = [line for line in table.splitlines() if line.startswith("| impedance")]
     nominal, payload = row.split(" | ")[1:3]
@@ -171,7 +173,7 @@ def test_the_results_are_each_seeds_ratio_to_nominal_averaged_over_seeds(tmp_pat
     assert low < mean < high
     figure = tmp_path / "out" / "robustness_hammer.png"
     first = figure.read_bytes()
-    analysis_robustness.write_results(evals, tmp_path / "out")
+    analysis_robustness.write_results(study, tmp_path / "out")
     assert figure in written and figure.read_bytes() == first
 
 
@@ -182,3 +184,45 @@ def test_the_command_evaluates_the_named_tasks_only(tmp_path):
     with pytest.raises(MissingInputError, match="peg_insertion"):
         robustness.main([str(tmp_path), "--out", str(out), "--tasks", "peg_insertion"])
     assert not out.exists()
+
+
+def record(root: Path, cell: str, seed: int, reached: int | None, budget: int = 1_000_000) -> None:
+    """A compact seed record (summary.json) that reached the criterion at `reached`."""
+    algorithm, task, controller = cell.split("/")
+    path = root / cell / f"seed{seed}"
+    path.mkdir(parents=True)
+    summary = {
+        "task": task, "controller": controller, "algorithm": algorithm, "seed": seed,
+        "frames": reached or budget, "total_frames": budget, "complete": True,
+        "steps_to_criterion": reached, "window": 100, "criterion": 0.8,
+    }  # fmt: skip
+    (path / "summary.json").write_text(json.dumps(summary))
+
+
+def test_the_model_error_table_puts_each_mass_beside_nominal(tmp_path):
+    """Impedance reaching at 0.1/0.2/0.3M nominal and 0.2/0.4/never with masses x0.8
+    reads median 0.20M, 3/3, and 0.40M, 2/3, x2.00; joint PD has no mass rows ('-'); a
+    seed missing where another cell has it is reported; no nominal records is an error."""
+    study = tmp_path / "study"
+    for seed, (nominal, wrong) in enumerate(
+        [(100_000, 200_000), (200_000, 400_000), (300_000, None)]
+    ):
+        record(study / "nominal", "ppo/hammer/impedance", seed, nominal)
+        record(study / "mass_0.8", "ppo/hammer/impedance", seed, wrong)
+        record(study / "nominal", "ppo/hammer/joint_pd", seed, nominal)
+    record(study / "mass_1.25", "ppo/hammer/impedance", 0, 150_000)
+    for seed in (0, 1):
+        record(study / "mass_1.25", "ppo/hammer/inverse_dynamics", seed, 150_000)
+    written = analysis_robustness.write_results(study, tmp_path / "out")
+    table = (tmp_path / "out" / "model_error.md").read_text()
+    assert written == [tmp_path / "out" / "model_error.md"]
+    header, _, impedance, joint_pd = table.splitlines()[:4]
+    assert header == "| task | action space | nominal | model mass x0.8 | model mass x1.25 |"
+    cells = impedance.split(" | ")
+    assert cells[2].startswith("0.20 [") and cells[2].endswith("(3), 3/3 reached")
+    assert cells[3].startswith("0.40 [") and cells[3].endswith("(3), 2/3 reached x2.00")
+    assert cells[4].startswith("0.15 [") and "1/1 reached x0.75" in cells[4]
+    assert joint_pd.endswith("| - | - |")
+    assert "- 1.25: missing: ppo/hammer/impedance/seed1" in table
+    with pytest.raises(MissingInputError, match="nominal"):
+        analysis_robustness.write_results(tmp_path / "empty", tmp_path / "out")

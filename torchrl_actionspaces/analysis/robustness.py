@@ -1,13 +1,16 @@
-"""The robustness grid's results: per task, each action space's score under each
-perturbation relative to its nominal score, over seeds.
+"""The robustness study's results: per task, each action space's score under each
+perturbation relative to its nominal score, over seeds; and steps to the criterion when
+the controller's model is wrong from the start, beside the nominal runs.
 
-    python -m torchrl_actionspaces.analysis.robustness EVALUATIONS --out DIR
+    python -m torchrl_actionspaces.analysis.robustness STUDY --out DIR
 
-Reads the evaluations `torchrl_actionspaces.robustness` writes (one JSON per actor) and
-writes, per task, `robustness_<task>.md` (action space x perturbation: the mean over
-seeds of r = score(perturbed) / score(nominal), each seed's mean score over its
-episodes, with a 95% percentile-bootstrap interval of that mean over seeds) and
-`robustness_<task>.png` (the same as a heatmap).
+STUDY holds `evaluations/` (the JSONs `torchrl_actionspaces.robustness` writes, one per
+actor), `nominal/` and `mass_<scale>/` (run records). Writes, per task evaluated,
+`robustness_<task>.md` (action space x perturbation: the mean over seeds of
+r = score(perturbed) / score(nominal), each seed's mean score over its episodes, with a
+95% percentile-bootstrap interval of that mean over seeds) and `robustness_<task>.png`
+(the same as a heatmap); and `model_error.md` (steps to the criterion per model mass
+scale, the median's ratio to nominal).
 """
 
 from __future__ import annotations
@@ -23,10 +26,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from torchrl_actionspaces.analysis.curves import save_figure  # noqa: E402
+from torchrl_actionspaces.analysis.results import find_runs  # noqa: E402
+from torchrl_actionspaces.analysis.tables import Cell, Table, make_table  # noqa: E402
 from torchrl_actionspaces.cli import run_cli  # noqa: E402
 from torchrl_actionspaces.errors import MissingInputError  # noqa: E402
 from torchrl_actionspaces.measure import bootstrap_interval  # noqa: E402
-from torchrl_actionspaces.registry import CONTROLLERS, controller_label  # noqa: E402
+from torchrl_actionspaces.registry import CONTROLLERS, controller_label, task_order  # noqa: E402
 from torchrl_actionspaces.robustness import GRID  # noqa: E402
 
 Relative = dict[tuple[str, str], tuple[float, float, float, int]]  # mean, low, high, seeds
@@ -106,19 +111,91 @@ def plot_relative(relative: Relative, task: str, path: Path) -> Path:
     return save_figure(fig, [path])[0]
 
 
-def write_results(evaluations: Path, out: Path, figures: bool = True) -> list[Path]:
-    """robustness_<task>.md (and .png with `figures`) for every task evaluated."""
-    entries = read_evaluations(evaluations)
+def mass_tables(study: Path) -> dict[float, Table]:
+    """{model mass scale: steps-to-criterion table} of `study`'s nominal/ (1.0) and
+    mass_<scale>/ run records (those present)."""
+    folders = {1.0: study / "nominal"}
+    folders |= {float(p.name.removeprefix("mass_")): p for p in sorted(study.glob("mass_*"))}
+    tables = {}
+    for scale, folder in sorted(folders.items()):
+        if folder.is_dir():
+            runs, unreadable = find_runs([folder])
+            if runs:
+                tables[scale] = make_table(runs, notes=unreadable)
+    if 1.0 not in tables:
+        raise MissingInputError(f"no nominal run records under {study / 'nominal'}")
+    return tables
+
+
+def ratio_text(cell: Cell, nominal: Cell) -> str:
+    """The cell's median over the nominal median ("x1.42"), where both reached."""
+    if cell.median is None or nominal.median is None:
+        return ""
+    if np.isinf(cell.median) or np.isinf(nominal.median):
+        return ""
+    return f" x{cell.median / nominal.median:.2f}"
+
+
+def model_error_markdown(tables: dict[float, Table]) -> str:
+    """A row per task and action space of the nominal runs; a column per model mass
+    scale: median steps [interval] (seeds), seeds at the criterion, ratio to nominal."""
+    nominal = tables[1.0]
+    scales = [1.0] + sorted(s for s in tables if s != 1.0)
+    labels = ["nominal" if s == 1.0 else f"model mass x{s:g}" for s in scales]
+    lines = [
+        "| task | action space | " + " | ".join(labels) + " |",
+        "|" + "---|" * (2 + len(scales)),
+    ]
+    for algorithm in nominal.algorithms:
+        for task in [t for t in task_order() if t in nominal.tasks]:
+            for controller in nominal.controllers:
+                base = nominal.cells.get((algorithm, task, controller), Cell())
+                if not base.values:
+                    continue
+                cells = []
+                for scale in scales:
+                    cell = tables[scale].cells.get((algorithm, task, controller), Cell())
+                    if not cell.values:
+                        cells.append("-")
+                        continue
+                    at = sum(np.isfinite(v) for v in cell.values)
+                    cells.append(
+                        f"{cell.text()}, {at}/{len(cell.values)} reached"
+                        + (ratio_text(cell, base) if scale != 1.0 else "")
+                    )
+                lines.append(
+                    f"| {task} | {controller_label(controller)} | " + " | ".join(cells) + " |"
+                )
+    lines += [
+        "",
+        "Millions of environment steps to the criterion (rolling score >= 0.8 over 100 "
+        "episodes): median over seeds [95% bootstrap interval of the median] (seeds "
+        "counted), seeds that reached it, and the median's ratio to the nominal median. "
+        "'-': not run (the mass rows train the model-based action spaces only).",
+    ]
+    notes = [f"- {scale:g}: {note}" for scale in scales for note in tables[scale].notes]
+    if notes:
+        lines += ["", "Missing or incomplete runs, by model mass scale:", "", *notes]
+    return "\n".join(lines) + "\n"
+
+
+def write_results(study: Path, out: Path, figures: bool = True) -> list[Path]:
+    """robustness_<task>.md (and .png with `figures`) for every task evaluated under
+    study/evaluations, and model_error.md from study's run records."""
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for task in sorted({entry["task"] for entry in entries}):
-        relative = relative_scores(entries, task)
-        table = out / f"robustness_{task}.md"
-        table.write_text(relative_markdown(relative, task))
-        written.append(table)
-        if figures:
-            written.append(plot_relative(relative, task, out / f"robustness_{task}.png"))
-    return written
+    if (study / "evaluations").is_dir():
+        entries = read_evaluations(study / "evaluations")
+        for task in sorted({entry["task"] for entry in entries}):
+            relative = relative_scores(entries, task)
+            table = out / f"robustness_{task}.md"
+            table.write_text(relative_markdown(relative, task))
+            written.append(table)
+            if figures:
+                written.append(plot_relative(relative, task, out / f"robustness_{task}.png"))
+    table = out / "model_error.md"
+    table.write_text(model_error_markdown(mass_tables(study)))
+    return written + [table]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -126,11 +203,13 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m torchrl_actionspaces.analysis.robustness",
         description=__doc__.split("\n\n")[0],
     )
-    parser.add_argument("evaluations", type=Path, help="the robustness evaluations' folder")
+    parser.add_argument(
+        "study", type=Path, help="the study's folder: evaluations/, nominal/, mass_<scale>/"
+    )
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--no-figures", action="store_true", help="write the tables only")
     args = parser.parse_args(argv)
-    for path in write_results(args.evaluations, args.out, figures=not args.no_figures):
+    for path in write_results(args.study, args.out, figures=not args.no_figures):
         print(f"wrote {path}")
     return 0
 
