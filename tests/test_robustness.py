@@ -150,8 +150,8 @@ def evaluation(task: str, controller: str, seed: int, scores: dict[str, float]) 
 
 def test_the_results_are_each_seeds_ratio_to_nominal_averaged_over_seeds(tmp_path):
     """Seeds scoring 0.9/1.0, 0.6/0.8 and 0.5/1.0 (perturbed/nominal) give the mean
-    ratio (0.9 + 0.75 + 0.5) / 3 with an interval around it; nominal reads 1.00 [1.00,
-    1.00]; the figure is written, the same bytes twice."""
+    ratio (0.9 + 0.75 + 0.5) / 3 with an interval around it, bold when it lies below 1;
+    nominal reads 1.00 [1.00, 1.00]; the figure is written, the same bytes twice."""
     study = tmp_path / "study"
     evals = study / "evaluations"
     evals.mkdir(parents=True)
@@ -168,9 +168,9 @@ def test_the_results_are_each_seeds_ratio_to_nominal_averaged_over_seeds(tmp_pat
     nominal, payload = row.split(" | ")[1:3]
     assert row.startswith("| impedance (3) | ") and nominal == "1.00 [1.00, 1.00]"
     mean = np.mean([p / n for p, n in pairs])
-    assert payload.startswith(f"{mean:.2f} [")
-    low, high = (float(x) for x in payload.split("[")[1].rstrip(" |").rstrip("]").split(", "))
-    assert low < mean < high
+    assert payload.startswith(f"**{mean:.2f} [")  # every seed's ratio is below 1
+    low, high = (float(x) for x in payload.strip("* |").split("[")[1].rstrip("]").split(", "))
+    assert low < mean < high < 1
     figure = tmp_path / "out" / "robustness_hammer.png"
     first = figure.read_bytes()
     analysis_robustness.write_results(study, tmp_path / "out")
@@ -226,3 +226,18 @@ def test_the_model_error_table_puts_each_mass_beside_nominal(tmp_path):
     assert "- 1.25: missing: ppo/hammer/impedance/seed1" in table
     with pytest.raises(MissingInputError, match="nominal"):
         analysis_robustness.write_results(tmp_path / "empty", tmp_path / "out")
+
+
+def test_the_committed_tables_are_what_the_committed_records_give(tmp_path, monkeypatch):
+    """The robustness page's command gives the committed tables byte for byte (the same
+    set of tables), and the page shows every row of each."""
+    monkeypatch.chdir(Path(__file__).resolve().parents[1])
+    study = Path("docs/results/robustness")
+    written = analysis_robustness.write_results(study, tmp_path, figures=False)
+    committed = sorted(p.name for p in (study / "analysis").glob("*.md"))
+    assert sorted(p.name for p in written) == committed
+    page = (study / "README.md").read_text()
+    for path in written:
+        text = path.read_text()
+        assert text == (study / "analysis" / path.name).read_text()
+        assert all(line in page for line in text.splitlines() if line.startswith("|"))
