@@ -89,7 +89,7 @@ def test_the_grid_evaluation_matches_the_evaluator_and_measures_the_noise_scale(
     results = robustness.evaluate_grid([actor], out, 2, names)
     entry = json.loads((out / actor.name).read_text())
     assert entry == results[actor.name] and list(entry["perturbations"]) == names
-    direct, _ = robustness.evaluate_policy(robustness.agent_of(actor), 2, deterministic=True)
+    direct, _ = robustness.evaluate_policy(robustness.loaded_actor(actor), 2, deterministic=True)
     task, seen, _ = robustness.nominal_observations(actor, 2)
     assert [round(s, 4) for s in direct["scores"]] == entry["perturbations"]["nominal"]["scores"]
     pooled = json.loads((out / robustness.SCALE_FILE).read_text())[task]
@@ -98,7 +98,9 @@ def test_the_grid_evaluation_matches_the_evaluator_and_measures_the_noise_scale(
     np.testing.assert_allclose(scale, seen.double().std(0).numpy())
     assert len(seen) == 2 * 30 and min(scale) >= 0 and max(scale) > 0  # 2 worlds x 30 steps
     cfg = robustness.perturbed_config(json.loads(actor.read_text())["config"], names[2], scale)
-    noisy, _ = robustness.evaluate_policy(robustness.agent_of(actor, cfg), 2, deterministic=True)
+    noisy, _ = robustness.evaluate_policy(
+        robustness.loaded_actor(actor, cfg), 2, deterministic=True
+    )
     assert [round(s, 4) for s in noisy["scores"]] == entry["perturbations"][names[2]]["scores"]
 
 

@@ -284,3 +284,18 @@ def test_an_exported_actor_acts_as_its_checkpoint(trained, tmp_path, algorithm):
         torch.manual_seed(1)
         assert torch.equal(actor(observation, deterministic), expected)
     assert not torch.equal(actor(observation), actor(observation))  # the draws differ
+
+
+def test_the_evaluate_command_loads_an_exported_actor(trained, tmp_path):
+    """`evaluate ACTOR.json` scores the actor exactly as evaluating its run does (the same
+    episodes, mean action) and writes its report beside the JSON, not into the run."""
+    (path,) = export_actors(trained, tmp_path / "published")
+    from_run = evaluate.evaluate(trained, 3, deterministic=True)
+    assert evaluate.main([str(path), "--episodes", "3", "--deterministic"]) == 0
+    report = json.loads(path.with_suffix(".eval.json").read_text())
+    (policy,) = report["policies"]
+    assert policy["scores"] == from_run["policies"][0]["scores"]
+    assert policy["mean_score"] == from_run["policies"][0]["mean_score"]
+    assert report["run_dir"] == str(path)
+    with pytest.raises(FileNotFoundError, match="no exported actor"):
+        evaluate.evaluate(tmp_path / "missing.json", 1)

@@ -4,12 +4,14 @@
         [--video FILE.mp4] [--seed S]
 
 Loads each agent of RUN_DIR (`policy.load_policies`: the run, or each `seed<k>/` run
-under it), runs `--episodes` episodes of its task and controller in a fresh env seeded
-with `--seed`, prints the mean score (the task metric at each episode's end) with a 95%
-bootstrap interval, and writes `eval.json` into RUN_DIR. With `--video`, the first
-`--video-episodes` episodes are written one after another as an mp4 (10 frames per
-second, one per policy step, real time) and a GIF beside it. Video needs the `render`
-extra (imageio, imageio-ffmpeg) and offscreen OpenGL (see `torchrl_actionspaces.render`).
+under it; or RUN_DIR is an exported actor's .json, `torchrl_actionspaces.export`), runs
+`--episodes` episodes of its task and controller in a fresh env seeded with `--seed`,
+prints the mean score (the task metric at each episode's end) with a 95% bootstrap
+interval, and writes `eval.json` into RUN_DIR (an actor's: <name>.eval.json beside it).
+With `--video`, the first `--video-episodes` episodes are written one after another as
+an mp4 (10 frames per second, one per policy step, real time) and a GIF beside it. Video
+needs the `render` extra (imageio, imageio-ffmpeg) and offscreen OpenGL (see
+`torchrl_actionspaces.render`).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from torchrl.envs.utils import step_mdp
 
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.export import loaded_actor
 from torchrl_actionspaces.make import make_training_env
 from torchrl_actionspaces.measure import bootstrap_interval
 from torchrl_actionspaces.policy import LoadedPolicy, Policy, load_policies
@@ -190,7 +193,8 @@ def evaluate(
     width: int = 320,
     height: int = 240,
 ) -> dict:
-    """Evaluate every agent of `run_dir`, write `run_dir/eval.json` and, if `video`
+    """Evaluate every agent of `run_dir` (or the exported actor `run_dir`, a .json: the
+    report goes to <name>.eval.json beside it), write `run_dir/eval.json` and, if `video`
     (an .mp4 path), the videos: `video` and its .gif, or with several seeds
     `<stem>_seed<k>.mp4` / `.gif`. Returns what eval.json holds."""
     if episodes < 1:
@@ -200,7 +204,10 @@ def evaluate(
     if video_episodes < 1:
         raise InputError(f"video_episodes must be positive, got {video_episodes}")
     run_dir = Path(run_dir)
-    agents = load_policies(run_dir)
+    if run_dir.suffix == ".json":  # an exported actor: its report beside it
+        agents, report_path = [loaded_actor(run_dir)], run_dir.with_suffix(".eval.json")
+    else:
+        agents, report_path = load_policies(run_dir), run_dir / "eval.json"
     results = []
     for agent in agents:
         result, frames = evaluate_policy(
@@ -233,9 +240,9 @@ def evaluate(
         "eval_seed": seed,
         "policies": results,
     }
-    with open(run_dir / "eval.json", "w") as f:
+    with open(report_path, "w") as f:
         json.dump(report, f, indent=2)
-    print(f"wrote {run_dir / 'eval.json'}")
+    print(f"wrote {report_path}")
     return report
 
 
@@ -243,7 +250,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m torchrl_actionspaces.evaluate", description=__doc__.split("\n\n")[0]
     )
-    parser.add_argument("run_dir", type=Path, help="a run directory, or one holding seed<k>/")
+    parser.add_argument(
+        "run_dir", type=Path, help="a run directory, one holding seed<k>/, or an actor's .json"
+    )
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--deterministic", action="store_true", help="act with the mean")
     parser.add_argument("--seed", type=int, default=0, help="env and policy-noise seed")

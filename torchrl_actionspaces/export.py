@@ -22,7 +22,8 @@ beside it, which describes the actor in data:
                   eps = 0.
     weights       the .pt file's name
 
-`load_actor(json_path)` rebuilds it as an `Actor`, which acts as `policy.Policy` does.
+`load_actor(json_path)` rebuilds it as an `Actor`, which acts as `policy.Policy` does;
+`python -m torchrl_actionspaces.evaluate OUT_DIR/<name>.json` evaluates it in its env.
 Runs trained with obs_norm are not exported (their normalisation is not described).
 """
 
@@ -31,6 +32,7 @@ from __future__ import annotations
 import argparse
 import json
 import pickle
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -142,6 +144,28 @@ def load_actor(path: str | Path) -> Actor:
     except RuntimeError as error:
         raise InputError(f"{weights} does not fit the actor {path} describes: {error}") from None
     return actor
+
+
+def loaded_actor(
+    path: str | Path,
+    cfg: dict | None = None,
+    policy: Callable | None = None,
+    actor: Actor | None = None,
+) -> LoadedPolicy:
+    """The exported actor at `path` (`actor`: already loaded from it) as an agent the
+    evaluator runs, with config `cfg` (default: its own) and `policy` (default: the
+    actor)."""
+    path = Path(path)
+    actor = actor or load_actor(path)
+    spec = actor.spec
+    return LoadedPolicy(
+        spec["seed"],
+        cfg or spec["config"],
+        spec["algorithm"],
+        policy or actor,
+        spec["frames"],
+        path,
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

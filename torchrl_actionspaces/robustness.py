@@ -30,8 +30,7 @@ from tqdm import tqdm
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.errors import MissingInputError
 from torchrl_actionspaces.evaluate import evaluate_policy
-from torchrl_actionspaces.export import Actor, load_actor
-from torchrl_actionspaces.policy import LoadedPolicy
+from torchrl_actionspaces.export import Actor, load_actor, loaded_actor
 
 # name -> (config section, key, value); "observation_noise" values are fractions of the
 # observation scale. Fixed before any evaluation (the robustness study's plan).
@@ -83,23 +82,6 @@ class Recorder:
         return self.policy(observation, deterministic)
 
 
-def agent_of(
-    path: Path, cfg: dict | None = None, policy: Callable | None = None, actor: Actor | None = None
-) -> LoadedPolicy:
-    """The exported actor at `path` (`actor`: already loaded from it) as the evaluator's
-    agent, with config `cfg` (default: its own) and `policy` (default: the actor)."""
-    actor = actor or load_actor(path)
-    spec = actor.spec
-    return LoadedPolicy(
-        spec["seed"],
-        cfg or spec["config"],
-        spec["algorithm"],
-        policy or actor,
-        spec["frames"],
-        path,
-    )
-
-
 def nominal_observations(
     path: Path, episodes: int, actor: Actor | None = None
 ) -> tuple[str, torch.Tensor, dict]:
@@ -107,7 +89,7 @@ def nominal_observations(
     given in its nominal episodes, and their evaluation."""
     actor = actor or load_actor(path)
     recorder = Recorder(actor)
-    agent = agent_of(path, policy=recorder, actor=actor)
+    agent = loaded_actor(path, policy=recorder, actor=actor)
     result, _ = evaluate_policy(agent, episodes, deterministic=True)
     return actor.spec["task"], torch.cat(recorder.observations), result
 
@@ -183,7 +165,7 @@ def evaluate_actor(
         else:
             cfg = perturbed_config(spec["config"], name, scale)
             result, _ = evaluate_policy(
-                agent_of(path, cfg, actor=actor), episodes, deterministic=True
+                loaded_actor(path, cfg, actor=actor), episodes, deterministic=True
             )
         entry["perturbations"][name] = {
             "mean_score": result["mean_score"],
