@@ -11,6 +11,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
+from torchrl_actionspaces import runs as runs_module
 from torchrl_actionspaces.analysis.results import find_runs
 from torchrl_actionspaces.analysis.tables import make_table
 from torchrl_actionspaces.config import load_config
@@ -281,3 +282,39 @@ def test_wandb_gives_each_seed_its_own_offline_run(tmp_path, monkeypatch, name, 
             end = -(-int(episode["end_step"]) // batch) * batch
             by_batch.setdefault(end, []).append(float(episode["score"]))
         assert logged and logged == pytest.approx({s: np.mean(v) for s, v in by_batch.items()})
+
+
+def test_the_progress_bar_shows_each_seeds_rolling_score_at_most_twice_a_second(
+    tmp_path, monkeypatch
+):
+    """With progress on, the bar's postfix gives each seed's rolling score and is
+    rewritten at most every POSTFIX_INTERVAL_S; with progress off it is never formatted."""
+    clock = [100.0]
+    monkeypatch.setattr(runs_module.time, "monotonic", lambda: clock[0])
+    for progress in ("true", "false"):
+        cfg = load_config(
+            RECIPES / "ppo.yaml",
+            [f"output_dir={tmp_path / progress}", "window=1", "criterion=0.5",
+             "total_frames=90", "logger.backend=none", f"progress={progress}"],
+        )  # fmt: skip
+        runs = AgentRuns(cfg, "ppo", [0, 1])
+        done = torch.zeros(2, 30, 1, dtype=torch.bool)
+        done[:, -1] = True
+        metric = torch.tensor([1.0, 0.25]).reshape(2, 1, 1).expand(2, 30, 1).clone()
+        batch = TensorDict(
+            {"next": {"done": done, "metric": metric, "unstable": torch.zeros_like(done)}},
+            [2, 30],
+        )
+        runs.record_batch(batch, fps=10.0)
+        bar = runs.progress()
+        if progress == "false":
+            assert getattr(bar, "postfix", None) is None
+            continue
+        assert bar.postfix == "fps=20 score 0:1.00 1:0.25"
+        metric[0] = 0.0
+        runs.record_batch(batch, fps=10.0)  # within the interval: not rewritten
+        assert bar.postfix == "fps=20 score 0:1.00 1:0.25"
+        clock[0] += runs_module.POSTFIX_INTERVAL_S
+        runs.record_batch(batch, fps=10.0)
+        assert bar.postfix == "fps=20 score 0:0.00 1:0.25"
+        bar.close()

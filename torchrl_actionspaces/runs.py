@@ -49,6 +49,7 @@ from torchrl_actionspaces.portable import portable_in_force
 LOGGER_BACKENDS = ("csv", "wandb", "none")
 KEEP_CHECKPOINTS = 2
 LOCK_NAME = "run.lock"  # in a seed directory: held by the process training that seed
+POSTFIX_INTERVAL_S = 0.5  # the progress bar's scores, at most this often (SAC: every step)
 
 
 class RunInUseError(InputError):
@@ -391,6 +392,7 @@ class AgentRuns:
         self.portable = portable_in_force()  # started with every portable setting
         self.regrouping = False  # exiting so that the sweep resumes the rest as fewer agents
         self._progress: tqdm | None = None
+        self._postfix_time = -np.inf  # when the bar's scores were last written
 
     def _open(self) -> None:
         """Write each seed's config.yaml and start its logger."""
@@ -548,11 +550,13 @@ class AgentRuns:
         self.frames += steps
         bar = self.progress()
         bar.n = self.frames
-        scores = " ".join(
-            f"{seed}:{'-' if t.rolling is None else f'{t.rolling:.2f}'}{'*' if f else ''}"
-            for seed, t, f in zip(self.seeds, self.trackers, self.finished, strict=True)
-        )
-        bar.set_postfix_str(f"fps={fps * self.num_agents:.0f} score {scores}")
+        if not bar.disable and time.monotonic() - self._postfix_time >= POSTFIX_INTERVAL_S:
+            self._postfix_time = time.monotonic()
+            scores = " ".join(
+                f"{seed}:{'-' if t.rolling is None else f'{t.rolling:.2f}'}{'*' if f else ''}"
+                for seed, t, f in zip(self.seeds, self.trackers, self.finished, strict=True)
+            )
+            bar.set_postfix_str(f"fps={fps * self.num_agents:.0f} score {scores}")
         return reached
 
     def log(self, scalars: dict[str, float], k: int | None = None, step: int | None = None):
