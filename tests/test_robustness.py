@@ -12,7 +12,7 @@ import torch
 from torchrl_actionspaces import robustness
 from torchrl_actionspaces.analysis import robustness as analysis_robustness
 from torchrl_actionspaces.config import load_config
-from torchrl_actionspaces.errors import MissingInputError
+from torchrl_actionspaces.errors import InputError, MissingInputError
 from torchrl_actionspaces.evaluate import evaluation_env
 from torchrl_actionspaces.export import FORMAT
 from torchrl_actionspaces.recipes import RECIPES
@@ -25,9 +25,12 @@ def ppo_config(task: str, controller: str) -> dict:
     return {**dict(cfg), "algorithm": "ppo"}
 
 
-def random_actor(tmp_path: Path, task: str = "hammer", controller: str = "impedance") -> Path:
+def random_actor(
+    tmp_path: Path, task: str = "hammer", controller: str = "impedance", **env_settings
+) -> Path:
     """An exported PPO actor with random weights (the format `export` writes)."""
     cfg = ppo_config(task, controller)
+    cfg["env_settings"] = {**cfg["env_settings"], **env_settings}
     env = evaluation_env(cfg, "ppo", 1, 0)
     space = env.action_spec.space
     sizes = [env.observation_spec["observation"].shape[-1], 64, 64, env.action_spec.shape[-1]]
@@ -243,3 +246,34 @@ def test_the_committed_tables_are_what_the_committed_records_give(tmp_path, monk
         text = path.read_text()
         assert text == (study / "analysis" / path.name).read_text()
         assert all(line in page for line in text.splitlines() if line.startswith("|"))
+
+
+def test_actors_observing_fewer_entries_share_the_pooled_scale_of_those_entries(tmp_path):
+    """Peg insertion with impedance without the joint terms (15 entries, as released) and
+    with torque (29): each of the last 15 entries' scale is pooled over both actors'
+    observations, the first 14 over torque's alone, and the impedance actor's noise is
+    the last 15 of it; a shorter layout not from observe_joints=False is refused."""
+    short = random_actor(tmp_path, "peg_insertion", "impedance", observe_joints=False)
+    full = random_actor(tmp_path, "peg_insertion", "torque")
+    out = tmp_path / "out"
+    robustness.evaluate_grid([short, full], out, 2, ["nominal", "observation noise 5%"])
+    (_, seen_short, _), (_, seen_full, _) = (
+        robustness.nominal_observations(path, 2) for path in (short, full)
+    )
+    assert seen_short.shape[1] == 15 and seen_full.shape[1] == 29
+    scale = np.array(json.loads((out / robustness.SCALE_FILE).read_text())["peg_insertion"]["std"])
+    np.testing.assert_allclose(scale[:14], seen_full[:, :14].double().std(0).numpy())
+    pooled = torch.cat([seen_full[:, 14:], seen_short]).double().std(0).numpy()
+    np.testing.assert_allclose(scale[14:], pooled)
+    cfg = robustness.perturbed_config(
+        json.loads(short.read_text())["config"], "observation noise 5%", scale[14:]
+    )
+    noisy, _ = robustness.evaluate_policy(
+        robustness.loaded_actor(short, cfg), 2, deterministic=True
+    )
+    entry = json.loads((out / short.name).read_text())["perturbations"]["observation noise 5%"]
+    assert [round(s, 4) for s in noisy["scores"]] == entry["scores"]
+    with pytest.raises(InputError, match="cannot be pooled"):
+        robustness.check_layouts(
+            "peg_insertion", [({"env_settings": {}}, 15), ({"env_settings": {}}, 29)]
+        )

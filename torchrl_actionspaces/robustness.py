@@ -13,7 +13,9 @@ task's actors only. An interrupted evaluation resumes: rerun the same command.
 The observation noise is relative to each observation entry's scale: the standard
 deviation of that entry over every observation the task's policies are given in their
 nominal episodes (all action spaces and seeds under ACTORS_DIR pooled, so every action
-space of a task meets the same noise), computed first.
+space of a task meets the same noise), computed first. Where a task's action spaces
+observe different layouts (peg insertion's impedance, as released, without the joint
+terms), each entry is pooled over the observations that have it.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ import torch
 from tqdm import tqdm
 
 from torchrl_actionspaces.cli import run_cli
-from torchrl_actionspaces.errors import MissingInputError
+from torchrl_actionspaces.errors import InputError, MissingInputError
 from torchrl_actionspaces.evaluate import evaluate_policy
 from torchrl_actionspaces.export import Actor, load_actor, loaded_actor
 
@@ -94,6 +96,36 @@ def nominal_observations(
     return actor.spec["task"], torch.cat(recorder.observations), result
 
 
+def pooled_std(observations: list[torch.Tensor]) -> torch.Tensor:
+    """Each entry's standard deviation (Bessel-corrected) over every row of `observations`
+    [rows, entries] that has it, the shorter layouts aligned to the longest's last entries
+    (peg insertion's `observe_joints=False` drops the 14 leading joint terms)."""
+    width = max(o.shape[1] for o in observations)
+    padded = torch.cat(
+        [
+            torch.nn.functional.pad(o.double(), (width - o.shape[1], 0), value=float("nan"))
+            for o in observations
+        ]
+    )
+    present = ~padded.isnan()
+    count = present.sum(0)
+    values = padded.nan_to_num(0.0)
+    mean = values.sum(0) / count
+    return (((values - mean) * present) ** 2).sum(0).div(count - 1).sqrt()
+
+
+def check_layouts(task: str, layouts: list[tuple[dict, int]]) -> None:
+    """The actors of `task` observe one layout, or the full one and the full one without
+    its joint terms (`observe_joints=False`); anything else cannot be pooled."""
+    full = max(size for _, size in layouts)
+    for cfg, size in layouts:
+        if size != full and cfg["env_settings"].get("observe_joints", True):
+            raise InputError(
+                f"{task}: an actor observes {size} entries, others {full}, and not by "
+                "observe_joints=False: their observation scales cannot be pooled"
+            )
+
+
 def evaluate_grid(
     actors: list[Path], out: Path, episodes: int, names: list[str] | None = None
 ) -> dict[str, dict]:
@@ -120,9 +152,14 @@ def evaluate_grid(
             for path in tqdm(paths, desc=f"{task}: nominal episodes", unit="policy"):
                 _, observations, nominal[path] = nominal_observations(path, episodes, loaded[path])
                 seen.append(observations)
-            scales[task] = {**pooled, "std": torch.cat(seen).double().std(0).tolist()}
+            layouts = [
+                (loaded[path].spec["config"], o.shape[1])
+                for path, o in zip(paths, seen, strict=True)
+            ]
+            check_layouts(task, layouts)
+            scales[task] = {**pooled, "std": pooled_std(seen).tolist()}
             scale_file.write_text(json.dumps(scales, indent=1) + "\n")
-        scale = scales[task]["std"]
+        scale = scales[task]["std"]  # an actor observing fewer entries takes the last ones
         for path in tqdm(paths, desc=f"{task}: perturbed episodes", unit="policy"):
             previous = (
                 json.loads((out / path.name).read_text())
@@ -135,8 +172,9 @@ def evaluate_grid(
             ):
                 results[path.name] = previous
                 continue
+            size = loaded[path].spec["layer_sizes"][0]
             results[path.name] = evaluate_actor(
-                path, loaded[path], episodes, names, scale, nominal.get(path)
+                path, loaded[path], episodes, names, scale[len(scale) - size :], nominal.get(path)
             )
             (out / path.name).write_text(json.dumps(results[path.name]) + "\n")
     return results
