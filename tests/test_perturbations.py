@@ -178,3 +178,30 @@ def test_the_defaults_change_nothing():
     for field in ("body_mass", "body_inertia", "geom_friction", "dof_damping", "actuator_gainprm"):
         np.testing.assert_array_equal(getattr(default.model, field), getattr(explicit.model, field))
     assert explicit._delay is None and explicit._noise_std is None
+
+
+def peak_joint_speed(controller: str, **settings) -> float:
+    """Peg insertion, 8 worlds: three policy steps of small seeded random actions, then
+    seventeen holding the setpoint; the largest joint speed (rad/s) at the end."""
+    env = make_env("peg_insertion", controller, num_envs=8, seed=0, **settings)
+    torch.manual_seed(0)
+    td = env.reset()
+    for t in range(20):
+        shape = env.action_spec.shape
+        td["action"] = 0.3 * torch.randn(shape) if t < 3 else torch.zeros(shape)
+        td = env.step(td)["next"]
+    return float(np.abs(env.base_env.qvel[:, :NUM_JOINTS]).max())
+
+
+@pytest.mark.parametrize("controller", ["inverse_dynamics", "impedance"])
+def test_a_torque_gain_over_one_overcancels_the_damping_the_model_compensates(controller):
+    """Inverse dynamics and impedance cancel the joint damping their model holds (D qdot):
+    with 10% more torque than commanded the arm has net negative damping and its joint
+    speeds grow after a few random actions (over 1 rad/s where the nominal arm settles
+    under 0.05), the world's damping 10% lower does the same, and the gain with the
+    world's damping raised by as much settles as the nominal arm does."""
+    nominal = peak_joint_speed(controller)
+    assert nominal < 0.05
+    assert peak_joint_speed(controller, torque_gain=1.1) > 1.0
+    assert peak_joint_speed(controller, damping_scale=0.9) > 1.0
+    assert peak_joint_speed(controller, torque_gain=1.1, damping_scale=1.1) < 0.05
