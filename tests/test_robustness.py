@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from test_beside import record
 
 from torchrl_actionspaces import robustness
 from torchrl_actionspaces.analysis import robustness as analysis_robustness
@@ -18,6 +19,7 @@ from torchrl_actionspaces.export import FORMAT
 from torchrl_actionspaces.recipes import RECIPES
 
 SCALE = np.linspace(0.1, 1.0, 28)  # hammering: 28 observation entries
+BUDGET = 1_000_000  # steps per seed of the run records made here
 
 
 def ppo_config(task: str, controller: str) -> dict:
@@ -160,7 +162,7 @@ def test_the_results_are_each_seeds_ratio_to_nominal_averaged_over_seeds(tmp_pat
     study = tmp_path / "study"
     evals = study / "evaluations"
     evals.mkdir(parents=True)
-    record(study / "nominal", "ppo/hammer/impedance", 0, 100_000)
+    record(study / "nominal", "ppo/hammer/impedance", 0, BUDGET, w100=100_000)
     pairs = [(0.9, 1.0), (0.6, 0.8), (0.5, 1.0)]
     for seed, (perturbed, nominal) in enumerate(pairs):
         for controller in ("impedance", "torque"):
@@ -191,19 +193,6 @@ def test_the_command_evaluates_the_named_tasks_only(tmp_path):
     assert not out.exists()
 
 
-def record(root: Path, cell: str, seed: int, reached: int | None, budget: int = 1_000_000) -> None:
-    """A compact seed record (summary.json) that reached the criterion at `reached`."""
-    algorithm, task, controller = cell.split("/")
-    path = root / cell / f"seed{seed}"
-    path.mkdir(parents=True)
-    summary = {
-        "task": task, "controller": controller, "algorithm": algorithm, "seed": seed,
-        "frames": reached or budget, "total_frames": budget, "complete": True,
-        "steps_to_criterion": reached, "window": 100, "criterion": 0.8,
-    }  # fmt: skip
-    (path / "summary.json").write_text(json.dumps(summary))
-
-
 def test_the_model_error_table_puts_each_mass_beside_nominal(tmp_path):
     """Impedance reaching at 0.1/0.2/0.3M nominal and 0.2/0.4/never with masses x0.8
     reads median 0.20M, 3/3, and 0.40M, 2/3, x2.00; joint PD has no mass rows ('-'); a
@@ -212,12 +201,12 @@ def test_the_model_error_table_puts_each_mass_beside_nominal(tmp_path):
     for seed, (nominal, wrong) in enumerate(
         [(100_000, 200_000), (200_000, 400_000), (300_000, None)]
     ):
-        record(study / "nominal", "ppo/hammer/impedance", seed, nominal)
-        record(study / "mass_0.8", "ppo/hammer/impedance", seed, wrong)
-        record(study / "nominal", "ppo/hammer/joint_pd", seed, nominal)
-    record(study / "mass_1.25", "ppo/hammer/impedance", 0, 150_000)
+        record(study / "nominal", "ppo/hammer/impedance", seed, BUDGET, w100=nominal)
+        record(study / "mass_0.8", "ppo/hammer/impedance", seed, BUDGET, w100=wrong)
+        record(study / "nominal", "ppo/hammer/joint_pd", seed, BUDGET, w100=nominal)
+    record(study / "mass_1.25", "ppo/hammer/impedance", 0, BUDGET, w100=150_000)
     for seed in (0, 1):
-        record(study / "mass_1.25", "ppo/hammer/inverse_dynamics", seed, 150_000)
+        record(study / "mass_1.25", "ppo/hammer/inverse_dynamics", seed, BUDGET, w100=150_000)
     written = analysis_robustness.write_results(study, tmp_path / "out")
     table = (tmp_path / "out" / "model_error.md").read_text()
     assert written == [tmp_path / "out" / "model_error.md"]

@@ -238,12 +238,13 @@ def main(argv: list[str] | None = None) -> int:
     actors = find_actors(args.actors)
     if args.tasks:
         tasks = args.tasks.split(",")
-        unknown = sorted(set(tasks) - {json.loads(p.read_text())["task"] for p in actors})
+        task_of = {p: json.loads(p.read_text())["task"] for p in actors}
+        unknown = sorted(set(tasks) - set(task_of.values()))
         if unknown:
             raise MissingInputError(
                 f"no exported actor of {', '.join(unknown)} under {args.actors}"
             )
-        actors = [p for p in actors if json.loads(p.read_text())["task"] in tasks]
+        actors = [p for p in actors if task_of[p] in tasks]
     evaluate_grid(actors, args.out, args.episodes)
     print(f"wrote {args.out}")
     return 0

@@ -25,13 +25,14 @@ import numpy as np
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from torchrl_actionspaces.analysis.beside import reached  # noqa: E402
 from torchrl_actionspaces.analysis.curves import save_figure  # noqa: E402
 from torchrl_actionspaces.analysis.results import find_runs  # noqa: E402
 from torchrl_actionspaces.analysis.tables import Cell, Table, make_table  # noqa: E402
 from torchrl_actionspaces.cli import run_cli  # noqa: E402
 from torchrl_actionspaces.errors import MissingInputError  # noqa: E402
 from torchrl_actionspaces.measure import bootstrap_interval  # noqa: E402
-from torchrl_actionspaces.registry import CONTROLLERS, controller_label, task_order  # noqa: E402
+from torchrl_actionspaces.registry import CONTROLLERS, controller_label  # noqa: E402
 from torchrl_actionspaces.robustness import GRID  # noqa: E402
 
 Relative = dict[tuple[str, str], tuple[float, float, float, int]]  # mean, low, high, seeds
@@ -149,7 +150,7 @@ def model_error_markdown(tables: dict[float, Table]) -> str:
         "|" + "---|" * (2 + len(scales)),
     ]
     for algorithm in nominal.algorithms:
-        for task in [t for t in task_order() if t in nominal.tasks]:
+        for task in nominal.tasks:  # make_table's order: the registry's
             for controller in nominal.controllers:
                 base = nominal.cells.get((algorithm, task, controller), Cell())
                 if not base.values:
@@ -160,9 +161,8 @@ def model_error_markdown(tables: dict[float, Table]) -> str:
                     if not cell.values:
                         cells.append("-")
                         continue
-                    at = sum(np.isfinite(v) for v in cell.values)
                     cells.append(
-                        f"{cell.text()}, {at}/{len(cell.values)} reached"
+                        f"{cell.text()}, {reached(cell)} reached"
                         + (ratio_text(cell, base) if scale != 1.0 else "")
                     )
                 lines.append(
