@@ -57,6 +57,22 @@ def test_each_cell_shows_what_changed_and_both_studies(tmp_path):
     assert "1 of these 1 cells reach" in text
 
 
+def test_only_the_second_studys_own_runs_are_listed_as_missing(tmp_path):
+    """The table spans every algorithm x task x controller its runs hold; a seed of a
+    cell outside the study (PPO hammering) is not one of its missing runs."""
+    first, second = tmp_path / "first", tmp_path / "second"
+    for seed in range(4):
+        record(second, "sac/pushing/torque", seed, 1_000_000, w100=None, w500=None)
+    record(second, "ppo/hammer/impedance", 0, 1_000_000, w100=None, w500=None)
+    record(first, "sac/pushing/torque", 0, 500_000, w100=None)
+    text = beside.beside(second, first, seeds=[0, 1, 2, 3, 4])
+    prefix = "- missing: "
+    missing = {line[len(prefix) :] for line in text.splitlines() if line.startswith(prefix)}
+    assert "sac/pushing/torque/seed4" in missing
+    assert {"ppo/pushing/torque/seed0", "sac/pushing/impedance/seed3"} <= missing
+    assert not any(name.startswith(("ppo/hammer/", "sac/hammer/impedance")) for name in missing)
+
+
 def test_a_pushing_cell_names_its_two_corrections():
     assert beside.changes("ppo", "pushing", "torque", beside.Cell(), beside.Cell()) == (
         "`pushing_observation`, `pushing_ppo_entropy`"

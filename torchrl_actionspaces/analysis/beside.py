@@ -13,6 +13,7 @@ least three of its five seeds within the budget. Only the second study's cells a
 from __future__ import annotations
 
 import argparse
+import re
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,17 @@ SECOND_STUDY = {
     ("sac", "pushing"): ("impedance", "inverse_dynamics", "joint_pd", "torque"),
 }
 GRID_CONTROLLERS = ("impedance", "inverse_dynamics", "joint_pd", "torque")
+RUN_NAME = re.compile(r"(\w+)/(\w+)/(\w+)/seed\d+")
+
+
+def in_second_study(note: str) -> bool:
+    """Whether a table note ("missing: sac/pushing/torque/seed0", ...) names a run of a
+    cell of `SECOND_STUDY`; the table spans every algorithm x task x controller it holds."""
+    match = RUN_NAME.search(note)
+    if match is None:
+        return False
+    algorithm, task, controller = match.groups()
+    return controller in SECOND_STUDY.get((algorithm, task), ())
 
 
 def reached(cell: Cell) -> str:
@@ -82,7 +94,7 @@ def beside_markdown(first: Table, second: dict[int, Table]) -> str:
         "counted); 'reached': seeds at the criterion within the budget. "
         "`window_500` applies to every cell of the second study.",
     ]
-    missing = [note for note in main.notes if not note.startswith("not expected")]
+    missing = [note for note in main.notes if in_second_study(note)]
     if missing:
         lines += ["", "Missing or incomplete runs of the second study:", ""]
         lines += [f"- {note}" for note in missing]
