@@ -85,14 +85,15 @@ def relative_markdown(relative: Relative, task: str) -> str:
         for name in names:
             mean, low, high, _ = relative.get((controller, name), (np.nan,) * 3 + (0,))
             text = f"{mean:.2f} [{low:.2f}, {high:.2f}]"
-            cells.append("-" if np.isnan(mean) else f"**{text}**" if round(high, 2) < 1 else text)
+            cells.append("-" if np.isnan(mean) else f"**{text}**" if high < 1 else text)
         seeds = max(relative.get((controller, n), (0, 0, 0, 0))[3] for n in names)
         lines.append(f"| {controller_label(controller)} ({seeds}) | " + " | ".join(cells) + " |")
     lines += [
         "",
         "Score under the perturbation / nominal score, mean over seeds (seeds in brackets "
         "after the action space) [95% bootstrap interval of the mean]; **bold**: the "
-        "perturbation hurts (the interval, as shown, lies below 1).",
+        "perturbation hurts (the interval lies below 1; an upper end of 0.995 or more "
+        "shows as 1.00).",
     ]
     return "\n".join(lines) + "\n"
 
