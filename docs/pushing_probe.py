@@ -1,12 +1,13 @@
 """Where the trained pushing policies leave the block: its final position and rotation
-error against the target, for each seed of each PPO pushing cell.
+error against the target, for each seed of each pushing cell of one algorithm.
 
     python docs/pushing_probe.py --study /work/runs/study [--ablation /work/runs/ablation]
-    python docs/pushing_probe.py --reproduction /work/runs/reproduction
+    python docs/pushing_probe.py --reproduction /work/runs/reproduction [--algorithm sac]
 
 Reads the final checkpoints under the sweep's --root (not committed) and writes
-`docs/results/study/pushing_final_pose.md` (`--study`) or
-`docs/results/reproduction/pushing_final_pose.md` (`--reproduction`, the second study).
+`docs/results/study/pushing_final_pose.md` (`--study`, PPO) or
+`docs/results/reproduction/pushing_final_pose[_sac].md` (`--reproduction`, the second
+study; the cells of `--algorithm` present under the root).
 Per seed: the episode with the mean action (pushing's start is fixed, so one episode
 says it all) and 32 episodes sampled from the policy (evaluation seed 0): the score
 (1 - |dp| / 10 cm), dp = p_block - p_target (cm) and |dtheta| = |rotvec(R_target
@@ -57,10 +58,11 @@ def rows(label: str, run_dir: Path) -> list[str]:
     return lines
 
 
-def write(out: Path, command: str, blocks: list[tuple[str, Path]]) -> None:
+def write(out: Path, command: str, blocks: list[tuple[str, Path]], algorithm: str = "ppo") -> None:
     """The table of every (label, cell directory) in `blocks` into `out`."""
     lines = [
-        f"Where the trained PPO pushing policies leave the block (`python docs/pushing_probe.py"
+        f"Where the trained {algorithm.upper()} pushing policies leave the block "
+        f"(`python docs/pushing_probe.py"
         f" {command}`, from the final checkpoints). Start: dp = (0, -10, 0) cm, |dtheta| = "
         "45 deg.",
         "",
@@ -79,6 +81,9 @@ def main() -> None:
     parser.add_argument("--study", type=Path, help="the first study's sweep --root")
     parser.add_argument("--ablation", type=Path, help="the ablation's ROOT (with --study)")
     parser.add_argument("--reproduction", type=Path, help="the second study's sweep --root")
+    parser.add_argument(
+        "--algorithm", choices=("ppo", "sac"), default="ppo", help="--reproduction's"
+    )
     args = parser.parse_args()
     if args.study is None and args.reproduction is None:
         parser.error("give --study, --reproduction or both")
@@ -96,9 +101,14 @@ def main() -> None:
                 blocks.append((label, cell))
         write(RESULTS / "study" / "pushing_final_pose.md", command, blocks)
     if args.reproduction is not None:
-        root = args.reproduction / "ppo" / "pushing"
-        blocks = [(controller_label(c), root / c) for c in CONTROLLER_ORDER]
-        write(RESULTS / "reproduction" / "pushing_final_pose.md", "--reproduction ROOT", blocks)
+        root = args.reproduction / args.algorithm / "pushing"
+        blocks = [(controller_label(c), root / c) for c in CONTROLLER_ORDER if (root / c).is_dir()]
+        if not blocks:
+            parser.error(f"no {args.algorithm} pushing cell under {root}")
+        name, command = "pushing_final_pose.md", "--reproduction ROOT"
+        if args.algorithm == "sac":
+            name, command = "pushing_final_pose_sac.md", command + " --algorithm sac"
+        write(RESULTS / "reproduction" / name, command, blocks, args.algorithm)
 
 
 if __name__ == "__main__":
