@@ -73,6 +73,20 @@ def test_only_the_second_studys_own_runs_are_listed_as_missing(tmp_path):
     assert not any(name.startswith(("ppo/hammer/", "sac/hammer/impedance")) for name in missing)
 
 
+def test_the_command_writes_the_curves_beside_the_table_unless_told_not_to(tmp_path):
+    first, second = tmp_path / "first", tmp_path / "second"
+    for seed in range(5):
+        record(first, "sac/hammer/joint_pd", seed, 500_000, w100=None)
+        record(second, "sac/hammer/joint_pd", seed, 1_000_000, w100=90_000, w500=None)
+    out = tmp_path / "out" / "beside.md"
+    args = [str(second), "--first", str(first), "--out", str(out)]
+    assert beside.main([*args, "--no-figures"]) == 0
+    assert out.exists() and not out.with_suffix(".png").exists()
+    assert beside.main(args) == 0
+    assert out.with_suffix(".png").stat().st_size > 10_000
+    assert out.with_suffix(".pdf").read_bytes().startswith(b"%PDF")
+
+
 def test_a_pushing_cell_names_its_two_corrections():
     assert beside.changes("ppo", "pushing", "torque", beside.Cell(), beside.Cell()) == (
         "`pushing_observation`, `pushing_ppo_entropy`"
@@ -94,3 +108,6 @@ def test_the_committed_table_is_what_the_committed_records_give(monkeypatch):
     assert all(line in page for line in text.splitlines() if line.startswith("|"))
     grid = text.split("\n\n")[0]
     assert grid.startswith("|  | impedance") and grid in (RESULTS / "README.md").read_text()
+    assert "![learning curves beside the first study](analysis/beside.png)" in page
+    for figure in ("beside.png", "beside.pdf"):
+        assert (COMMITTED.parent / figure).stat().st_size > 10_000, figure

@@ -1,6 +1,7 @@
 """A second study's cells beside the first study's: per cell, what changed (the rows of
 `profile=reproduction` that apply to it, and the budget), the first study's steps to
-criterion, and the second's over 100 and over 500 episodes, with the seeds that reached.
+criterion, and the second's over 100 and over 500 episodes, with the seeds that reached;
+and their learning curves beside the first study's (beside.png, beside.pdf next to --out).
 
     python -m torchrl_actionspaces.beside docs/results/reproduction \
         --first docs/results/study --out docs/results/reproduction/analysis/beside.md
@@ -17,13 +18,16 @@ import re
 from pathlib import Path
 
 import numpy as np
+from matplotlib import pyplot as plt
+from matplotlib.lines import Line2D
 
+from torchrl_actionspaces.analysis.curves import GRID_POINTS, curve_band, save_figure
 from torchrl_actionspaces.analysis.results import find_runs
 from torchrl_actionspaces.analysis.tables import Cell, Table, make_table, row_label
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.profiles import CORRECTIONS
-from torchrl_actionspaces.registry import controller_label
+from torchrl_actionspaces.registry import controller_color, controller_label
 
 WINDOWS = (100, 500)
 EVERY_CELL = ("window_500",)  # corrections that change the measurement, not the cell
@@ -118,15 +122,68 @@ def grid_markdown(table: Table) -> str:
     return "\n".join(lines) + "\n"
 
 
-def beside(second: Path, first: Path, seeds: list[int] | None = None) -> str:
-    """`grid_markdown` of the runs under `second`, then `beside_markdown` against the
-    same cells under `first`."""
+def plot_beside(first: Table, second: Table, out: Path) -> list[Path]:
+    """`out`.png and `out`.pdf: a panel per algorithm x task of `SECOND_STUDY`, the rolling
+    score (median over seeds, interquartile band) of each of its controllers in `second`
+    (solid, with band) and in `first` (dashed); each panel's steps run to its largest budget."""
+    fig, axes = plt.subplots(2, 2, figsize=(10.5, 6.8), squeeze=False, sharey=True)
+    for ax, ((algorithm, task), controllers) in zip(axes.flat, SECOND_STUDY.items(), strict=True):
+        runs = {
+            study: [r for r in table.runs if (r.algorithm, r.task) == (algorithm, task)]
+            for study, table in (("first", first), ("second", second))
+        }
+        every = runs["first"] + runs["second"]
+        end = max((max(r.frames, r.budget) for r in every), default=1_000_000)
+        grid = np.linspace(0, end, GRID_POINTS)
+        ax.set(ylim=(0, 1.05), xlim=(0, end / 1e6), title=row_label(algorithm, task))
+        ax.set_xlabel("environment steps (millions)")
+        ax.grid(alpha=0.3)
+        ax.axhline(every[0].criterion if every else 0.8, color="k", ls=":", lw=1)
+        for controller in controllers:
+            color = controller_color(controller)
+            for study, style in (("first", "--"), ("second", "-")):
+                group = [r for r in runs[study] if r.controller == controller]
+                if not group:
+                    continue
+                median, low, high = curve_band(group, grid)
+                ax.plot(
+                    grid / 1e6, median, color=color, ls=style, lw=1.2 if study == "first" else 1.8
+                )
+                if study == "second":
+                    ax.fill_between(grid / 1e6, low, high, color=color, alpha=0.2, lw=0)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("rolling task score (100 episodes)")
+    handles = [
+        Line2D([], [], color=controller_color(c), label=controller_label(c))
+        for c in GRID_CONTROLLERS
+    ]
+    handles += [
+        Line2D([], [], color="gray", ls="-", label="second study (reproduction)"),
+        Line2D([], [], color="gray", ls="--", label="first study (released)"),
+        Line2D([], [], color="k", ls=":", label="criterion"),
+    ]
+    fig.legend(handles=handles, loc="lower center", ncol=4)
+    fig.tight_layout(rect=(0, 0.09, 1, 1))
+    return save_figure(fig, [out.with_suffix(".png"), out.with_suffix(".pdf")])
+
+
+def beside_tables(
+    second: Path, first: Path, seeds: list[int] | None = None
+) -> tuple[Table, dict[int, Table]]:
+    """The first study's table over the second's cells, and the second's per window."""
     tables = {window: make_table(find_runs([second], window)[0], seeds=seeds) for window in WINDOWS}
     main = tables[WINDOWS[0]]
     reference = make_table(
         find_runs([first])[0], main.algorithms, main.tasks, main.controllers, main.seeds
     )
-    return grid_markdown(main) + "\n" + beside_markdown(reference, tables)
+    return reference, tables
+
+
+def beside(second: Path, first: Path, seeds: list[int] | None = None) -> str:
+    """`grid_markdown` of the runs under `second`, then `beside_markdown` against the
+    same cells under `first`."""
+    reference, tables = beside_tables(second, first, seeds)
+    return grid_markdown(tables[WINDOWS[0]]) + "\n" + beside_markdown(reference, tables)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -136,15 +193,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("second", type=Path, help="the second study's runs")
     parser.add_argument("--first", type=Path, required=True, help="the first study's runs")
     parser.add_argument("--out", type=Path, required=True, help="the markdown file to write")
+    parser.add_argument("--no-figures", action="store_true", help="write the markdown only")
     args = parser.parse_args(argv)
     try:
-        text = beside(args.second, args.first, seeds=[0, 1, 2, 3, 4])
+        reference, tables = beside_tables(args.second, args.first, seeds=[0, 1, 2, 3, 4])
     except InputError as error:
         parser.error(str(error))
+    main = tables[WINDOWS[0]]
+    text = grid_markdown(main) + "\n" + beside_markdown(reference, tables)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)
     print(text, end="")
     print(f"wrote {args.out}")
+    if not args.no_figures:
+        for path in plot_beside(reference, main, args.out.with_suffix("")):
+            print(f"wrote {path}")
     return 0
 
 
