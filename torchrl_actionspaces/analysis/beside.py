@@ -182,7 +182,11 @@ def beside_tables(
 def beside(second: Path, first: Path, seeds: list[int] | None = None) -> str:
     """`grid_markdown` of the runs under `second`, then `beside_markdown` against the
     same cells under `first`."""
-    reference, tables = beside_tables(second, first, seeds)
+    return beside_text(*beside_tables(second, first, seeds))
+
+
+def beside_text(reference: Table, tables: dict[int, Table]) -> str:
+    """`grid_markdown` of the second study's main window, then `beside_markdown`."""
     return grid_markdown(tables[WINDOWS[0]]) + "\n" + beside_markdown(reference, tables)
 
 
@@ -199,14 +203,13 @@ def main(argv: list[str] | None = None) -> int:
         reference, tables = beside_tables(args.second, args.first, seeds=[0, 1, 2, 3, 4])
     except InputError as error:
         parser.error(str(error))
-    main = tables[WINDOWS[0]]
-    text = grid_markdown(main) + "\n" + beside_markdown(reference, tables)
+    text = beside_text(reference, tables)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)
     print(text, end="")
     print(f"wrote {args.out}")
     if not args.no_figures:
-        for path in plot_beside(reference, main, args.out.with_suffix("")):
+        for path in plot_beside(reference, tables[WINDOWS[0]], args.out.with_suffix("")):
             print(f"wrote {path}")
     return 0
 
