@@ -211,7 +211,9 @@ def test_a_second_controller_is_refused():
     assert env.rollout(3).shape == (1, 3)
 
 
-@pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA works here")
+@pytest.mark.skipif(
+    torch.cuda.is_available(), reason="the error it checks is raised only where CUDA is missing"
+)
 def test_cuda_without_cuda_says_what_to_install():
     with pytest.raises(InputError, match="needs a CUDA build of torch|finds no GPU") as error:
         make_env("hammer", "torque", device="cuda")
