@@ -6,6 +6,12 @@
 # spaces trained with the controller's masses x0.8 and x1.25.
 #
 #   ROOT=/work/runs/robustness bash docs/results/robustness/commands.sh [nominal|grid|mismatch]
+#   ROOT=/work/runs/robustness bash docs/results/robustness/commands.sh [rigid_body|damping]
+#
+# rigid_body and damping (compensation.md, its plan and rules fixed before they ran): the
+# four model-based action spaces trained with controller_settings.compensation=rigid_body
+# (seeds 0-4, otherwise as nominal) and exported; their actors on the grid and the two
+# damping columns (the study's observation scale), the study's actors on the two columns.
 #
 # Idempotent, as the other studies' commands: the sweep skips seeds complete under ROOT
 # or published here and resumes the others from their checkpoints under ROOT.
@@ -35,4 +41,17 @@ case "${1:-all}" in
             sweep --root "$ROOT/mass_$scale" --publish "$HERE/mass_$scale" \
                 --controllers "$MODEL_BASED" --seeds 0-2 controller_settings.mass_scale=$scale
         done ;;
+    rigid_body)
+        sweep --root "$ROOT/rigid_body" --publish "$HERE/rigid_body" --controllers "$MODEL_BASED" \
+            --seeds 0-4 controller_settings.compensation=rigid_body
+        for cell in "$ROOT"/rigid_body/ppo/*/*; do
+            "$PY" -m torchrl_actionspaces.export "$cell" "$HERE/actors_rigid_body"
+        done ;;
+    damping)
+        DAMPING="nominal,joint damping x0.5,joint damping x0.75"
+        nice -n 5 "$PY" -m torchrl_actionspaces.robustness "$HERE/actors_rigid_body" \
+            --out "$HERE/evaluations_rigid_body" --episodes 100 --with-damping \
+            --scale "$HERE/evaluations/observation_scale.json"
+        nice -n 5 "$PY" -m torchrl_actionspaces.robustness "$HERE/actors" \
+            --out "$HERE/evaluations_damping" --episodes 100 --perturbations "$DAMPING" ;;
 esac
