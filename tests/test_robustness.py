@@ -56,7 +56,7 @@ def random_actor(
     return path
 
 
-@pytest.mark.parametrize("name", list(robustness.GRID))
+@pytest.mark.parametrize("name", list(robustness.PERTURBATIONS))
 def test_each_perturbation_reaches_what_it_names(name):
     """The evaluation env built from a row's config: the controller's model masses, or
     the world's tool mass, friction, damping, actuator gain, delay or noise, as named;
@@ -66,7 +66,7 @@ def test_each_perturbation_reaches_what_it_names(name):
     nominal = evaluation_env(cfg, "ppo", 1, 0)
     base, controller = env.base_env, env.transform[0]
     tool = base.model.body("tool").id
-    row = robustness.GRID[name]
+    row = robustness.PERTURBATIONS[name]
     value = None if row is None else row[2]
     assert controller.mass_scale == (value if "model mass" in name else 1.0)
     added = base.model.body_mass[tool] - nominal.base_env.model.body_mass[tool]
@@ -133,6 +133,42 @@ def test_an_interrupted_grid_resumes_and_a_changed_pool_starts_its_task_again(
     assert evaluated == [second.name, first.name, second.name, third.name]
     pooled = json.loads((out / robustness.SCALE_FILE).read_text())["hammer"]
     assert pooled["actors"] == [first.name, second.name, third.name]
+
+
+def test_perturbations_are_named_with_the_grid_as_one_word():
+    """"grid" stands for the study's grid, in its order; the damping columns follow it;
+    a name given twice counts once; an unknown name is one error listing the valid."""
+    names = robustness.perturbation_names("grid, joint damping x0.5,joint damping x0.75,nominal")
+    assert names == [*robustness.GRID, "joint damping x0.5", "joint damping x0.75"]
+    assert robustness.perturbation_names("joint damping x0.5,nominal") == [
+        "joint damping x0.5",
+        "nominal",
+    ]
+    with pytest.raises(InputError, match="valid: grid, nominal"):
+        robustness.perturbation_names("grid,joint damping x0.1")
+
+
+def test_a_given_scale_is_the_noise_scale_and_no_noise_needs_no_scale(tmp_path, monkeypatch):
+    """With `given_scales` the noisy row's scores are those of the noise at the given
+    scale (not one pooled from these actors), and the given scale is written beside the
+    evaluations; rows without noise pool nothing and write no scale."""
+    actor = random_actor(tmp_path)
+    given = {"hammer": {"episodes": 100, "actors": ["other"], "std": (3 * SCALE).tolist()}}
+    names = ["nominal", "observation noise 5%"]
+    out = tmp_path / "given"
+    entry = robustness.evaluate_grid([actor], out, 2, names, given)[actor.name]
+    assert json.loads((out / robustness.SCALE_FILE).read_text()) == given
+    cfg = robustness.perturbed_config(json.loads(actor.read_text())["config"], names[1], 3 * SCALE)
+    noisy, _ = robustness.evaluate_policy(
+        robustness.loaded_actor(actor, cfg), 2, deterministic=True
+    )
+    assert [round(s, 4) for s in noisy["scores"]] == entry["perturbations"][names[1]]["scores"]
+    monkeypatch.setattr(robustness, "pool_scale", lambda *a: pytest.fail("pooled a scale"))
+    plain = tmp_path / "plain"
+    robustness.evaluate_grid([actor], plain, 2, ["nominal", "joint damping x0.5"])
+    assert not (plain / robustness.SCALE_FILE).exists()
+    with pytest.raises(InputError, match="no 'hammer'"):
+        robustness.evaluate_grid([actor], tmp_path / "none", 2, names, {"peg_insertion": {}})
 
 
 def test_an_unknown_perturbation_and_a_missing_scale_are_refused():

@@ -48,10 +48,10 @@ case "${1:-all}" in
             "$PY" -m torchrl_actionspaces.export "$cell" "$HERE/actors_rigid_body"
         done ;;
     damping)
-        DAMPING="nominal,joint damping x0.5,joint damping x0.75"
+        DAMPING="joint damping x0.5,joint damping x0.75"
         nice -n 5 "$PY" -m torchrl_actionspaces.robustness "$HERE/actors_rigid_body" \
-            --out "$HERE/evaluations_rigid_body" --episodes 100 --with-damping \
+            --out "$HERE/evaluations_rigid_body" --episodes 100 --perturbations "grid,$DAMPING" \
             --scale "$HERE/evaluations/observation_scale.json"
         nice -n 5 "$PY" -m torchrl_actionspaces.robustness "$HERE/actors" \
-            --out "$HERE/evaluations_damping" --episodes 100 --perturbations "$DAMPING" ;;
+            --out "$HERE/evaluations_damping" --episodes 100 --perturbations "nominal,$DAMPING" ;;
 esac
