@@ -11,6 +11,7 @@ import torch
 from test_beside import record
 
 from torchrl_actionspaces import robustness
+from torchrl_actionspaces.analysis import compensation as analysis_compensation
 from torchrl_actionspaces.analysis import robustness as analysis_robustness
 from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.errors import InputError, MissingInputError
@@ -302,3 +303,52 @@ def test_actors_observing_fewer_entries_share_the_pooled_scale_of_those_entries(
         robustness.check_layouts(
             "peg_insertion", [({"env_settings": {}}, 15), ({"env_settings": {}}, 29)]
         )
+
+
+def test_the_compensation_trade_puts_steps_beside_the_score_kept_and_recommends(tmp_path):
+    """Impedance reaching at 0.1/0.2/0.3M with the released compensation and diverging
+    at joint damping x0.5 (score kept 0, every episode unstable) does not survive; built
+    rigid-body it reaches at 0.2/0.3/0.4M (x1.50) and keeps 0.95-1.01 of its score, so it
+    is recommended, with torque (0.3/0.4/0.5M, kept 1.00) not told apart from it."""
+    study = tmp_path / "study"
+    steps = {("nominal", "impedance"): (1, 2, 3), ("nominal", "torque"): (3, 4, 5),
+             ("rigid_body", "impedance"): (2, 3, 4)}  # fmt: skip
+    for (folder, controller), values in steps.items():
+        for seed, value in enumerate(values):
+            record(study / folder, f"ppo/hammer/{controller}", seed, BUDGET, w100=value * 100_000)
+    kept = {
+        ("evaluations", "impedance"): {"joint damping x2": 0.9},
+        ("evaluations", "torque"): {"joint damping x2": 0.5},
+        ("evaluations_damping", "impedance"): {"joint damping x0.5": 0.0,
+                                               "joint damping x0.75": 0.0},
+        ("evaluations_damping", "torque"): {"joint damping x0.5": 1.0, "joint damping x0.75": 1.0},
+        ("evaluations_rigid_body", "impedance"): {"joint damping x0.5": 0.98,
+                                                  "joint damping x0.75": 1.0,
+                                                  "joint damping x2": 1.0},
+    }  # fmt: skip
+    for (folder, controller), scores in kept.items():
+        (study / folder).mkdir(parents=True, exist_ok=True)
+        for seed in range(3):
+            wobble = {n: v * (1 + 0.035 * (seed - 1)) for n, v in scores.items()}
+            entry = evaluation("hammer", controller, seed, {"nominal": 1.0, **wobble})
+            if scores.get("joint damping x0.5") == 0.0:  # diverged: both episodes
+                entry["perturbations"]["joint damping x0.5"]["unstable_episodes"] = 2
+            (study / folder / entry["actor"]).write_text(json.dumps(entry))
+    out = tmp_path / "out"
+    written = analysis_compensation.write_results(study, out)
+    assert written == [out / "compensation_hammer.md", out / "robustness_rigid_body_hammer.md"]
+    lines = (out / "compensation_hammer.md").read_text().splitlines()
+    rows = {tuple(line.split(" | ")[:2]): line.split(" | ") for line in lines[2:5]}
+    full, rigid = rows[("| impedance", "full")], rows[("| impedance", "rigid body")]
+    torque = rows[("| torque", "-")]
+    assert full[2].startswith("0.20 [") and full[4].startswith("**0.00 [") and full[5] == "6/6"
+    assert rigid[2].startswith("0.30 [") and rigid[2].endswith("(3) x1.50") and rigid[5] == "0/6"
+    assert rigid[4].startswith("0.98 [") and not rigid[4].startswith("**")
+    assert torque[7].rstrip(" |").startswith("**0.50 [")  # x2 hurts torque here
+    assert lines[-1] == (
+        "Recommended (the fastest that survives joint damping x0.5 and x0.75): impedance "
+        "(rigid body), 0.30M steps; not told apart from it: torque."
+    )
+    grid = (out / "robustness_rigid_body_hammer.md").read_text().splitlines()[0]
+    columns = "nominal | joint damping x2 | joint damping x0.5 | joint damping x0.75"
+    assert grid == f"| hammer | {columns} |"

@@ -33,7 +33,7 @@ from torchrl_actionspaces.cli import run_cli  # noqa: E402
 from torchrl_actionspaces.errors import MissingInputError  # noqa: E402
 from torchrl_actionspaces.measure import bootstrap_interval  # noqa: E402
 from torchrl_actionspaces.registry import CONTROLLERS, controller_label  # noqa: E402
-from torchrl_actionspaces.robustness import GRID  # noqa: E402
+from torchrl_actionspaces.robustness import PERTURBATIONS  # noqa: E402
 
 Relative = dict[tuple[str, str], tuple[float, float, float, int]]  # mean, low, high, seeds
 
@@ -67,9 +67,9 @@ def relative_scores(entries: list[dict], task: str) -> Relative:
 
 
 def ordered(relative: Relative) -> tuple[list[str], list[str]]:
-    """The controllers (registry order) and perturbations (GRID order) present."""
+    """The controllers (registry order) and perturbations (PERTURBATIONS order) present."""
     controllers = [c for c in CONTROLLERS if any(key[0] == c for key in relative)]
-    names = [n for n in GRID if any(key[1] == n for key in relative)]
+    names = [n for n in PERTURBATIONS if any(key[1] == n for key in relative)]
     return controllers, names
 
 
