@@ -3,10 +3,13 @@
 `InputError` is a ValueError, so `except ValueError` still catches it; the command-line
 entry points (`cli.run_cli`) turn it, and only it, into `error: <message>` and exit
 status 2. A ValueError that is not an InputError is a bug or a crash and keeps its
-traceback.
+traceback. `optional_module` imports a dependency of an extra, or says which extra.
 """
 
 from __future__ import annotations
+
+import importlib
+from types import ModuleType
 
 
 class InputError(ValueError):
@@ -19,3 +22,14 @@ class MissingInputError(InputError, FileNotFoundError):
 
 class CorruptFileError(InputError):
     """A file the user pointed at is there but damaged: not what this project writes."""
+
+
+def optional_module(name: str, extra: str, use: str) -> ModuleType:
+    """`import name`, a dependency only `use` needs; if it is not installed, an InputError
+    naming the extra that installs it (`pip install -e ".[extra]"`)."""
+    try:
+        return importlib.import_module(name)
+    except ImportError as error:
+        raise InputError(
+            f'{use} needs {name}, which is not installed: pip install -e ".[{extra}]"'
+        ) from error

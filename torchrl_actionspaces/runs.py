@@ -49,7 +49,12 @@ from tqdm import tqdm
 from torchrl_actionspaces.algorithms.ensemble import PerAgent, agent_slice, stack_agents
 from torchrl_actionspaces.config import check_positive, default_output_dir
 from torchrl_actionspaces.episodes import NAMES
-from torchrl_actionspaces.errors import CorruptFileError, InputError, MissingInputError
+from torchrl_actionspaces.errors import (
+    CorruptFileError,
+    InputError,
+    MissingInputError,
+    optional_module,
+)
 from torchrl_actionspaces.measure import EpisodeTracker
 from torchrl_actionspaces.portable import portable_in_force
 
@@ -154,7 +159,7 @@ def make_logger(
     if backend == "wandb":
         os.environ["WANDB_MODE"] = "offline"
         os.environ.setdefault("WANDB_SILENT", "true")
-        import wandb
+        wandb = optional_module("wandb", "wandb", "logger.backend=wandb")
         from torchrl.record.loggers import WandbLogger
 
         return WandbLogger(

@@ -1,6 +1,7 @@
 """The sweep's launchers: `launch_local` runs the recipe processes `jobs` at a time;
 `launch_submitit` submits them as one Slurm job array through submitit, each job
-requeued from its checkpoints when preempted or timed out."""
+requeued from its checkpoints when preempted or timed out. submitit (the `slurm` extra)
+is imported by the Slurm launcher alone, when a sweep asks for it."""
 
 from __future__ import annotations
 
@@ -11,9 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import submitit
-
-from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.errors import InputError, optional_module
 from torchrl_actionspaces.study.plan import RunSpec
 from torchrl_actionspaces.study.publish import publish_seed
 
@@ -90,8 +89,14 @@ def launch_local(
 
 
 # --- slurm launcher (submitit) -------------------------------------------------------------
-class RunJob(submitit.helpers.Checkpointable):
-    """A submitit job running one recipe run as a subprocess.
+def _submitit() -> Any:
+    """The submitit module, or an InputError naming the `slurm` extra."""
+    return optional_module("submitit", "slurm", "the Slurm launcher (--launcher slurm)")
+
+
+class RunJob:
+    """A submitit job running one recipe run as a subprocess (submitit requeues a job
+    whose function has a `checkpoint` method, as `submitit.helpers.Checkpointable`'s).
 
     On preemption or timeout submitit calls `checkpoint`: the run is told to stop (SIGTERM:
     it writes a checkpoint and exits), and the same run is requeued; the requeued job
@@ -122,7 +127,9 @@ class RunJob(submitit.helpers.Checkpointable):
             raise RuntimeError(f"{spec.name} did not complete, see {spec.log_path}")
         return [spec.summary(seed) for seed in spec.seeds]
 
-    def checkpoint(self, spec: RunSpec) -> submitit.helpers.DelayedSubmission:
+    def checkpoint(self, spec: RunSpec) -> Any:
+        """Stop the run (it checkpoints) and return its requeued submission
+        (`submitit.helpers.DelayedSubmission`)."""
         process = self._process
         if process is not None and process.poll() is None:
             if not self._signalled:
@@ -133,7 +140,7 @@ class RunJob(submitit.helpers.Checkpointable):
             if process.poll() is None:
                 process.kill()
         print(f"{spec.name}: requeued, will resume from its checkpoints", flush=True)
-        return submitit.helpers.DelayedSubmission(RunJob(), spec)
+        return _submitit().helpers.DelayedSubmission(RunJob(), spec)
 
 
 def slurm_executor(
@@ -146,10 +153,11 @@ def slurm_executor(
     array_parallelism: int = 256,
     max_requeues: int = 10,
     extra: dict[str, str] | None = None,
-) -> submitit.AutoExecutor:
-    """A submitit executor for the Slurm cluster this runs on (submitit's logs in `folder`);
-    `extra` are further `#SBATCH --key=value` lines (account, qos, constraint, ...)."""
-    executor = submitit.AutoExecutor(
+) -> Any:
+    """A submitit executor (`submitit.AutoExecutor`) for the Slurm cluster this runs on
+    (submitit's logs in `folder`); `extra` are further `#SBATCH --key=value` lines
+    (account, qos, constraint, ...)."""
+    executor = _submitit().AutoExecutor(
         folder=folder, cluster="slurm", slurm_max_num_timeout=max_requeues
     )
     executor.update_parameters(
@@ -177,8 +185,8 @@ def parse_slurm_extra(texts: Sequence[str]) -> dict[str, str]:
     return extra
 
 
-def launch_submitit(specs: list[RunSpec], executor: submitit.Executor) -> list[submitit.Job]:
-    """Submit `specs` as one job array; return its jobs."""
+def launch_submitit(specs: list[RunSpec], executor: Any) -> list[Any]:
+    """Submit `specs` as one job array on a `submitit.Executor`; return its jobs."""
     jobs = executor.map_array(RunJob(), specs)
     for spec, job in zip(specs, jobs, strict=True):
         print(f"submitted {spec.name}: job {job.job_id}")
