@@ -42,7 +42,7 @@ DEMO_ARGS ?= --tasks hammer --algorithms ppo --seeds 0 --total-frames 500000 --j
 STUDY ?= docs/results/study
 
 demo: $(STAMP)
-	$(PY) -m torchrl_actionspaces.sweep --root $(DEMO_ROOT) $(DEMO_ARGS)
+	$(PY) -m torchrl_actionspaces.study.sweep --root $(DEMO_ROOT) $(DEMO_ARGS)
 	$(PY) -m torchrl_actionspaces.analysis $(DEMO_ROOT) --out $(DEMO_ROOT)/analysis --compare $(STUDY)
 	@echo "The full comparison (every cell, 5 seeds): docs/results/README.md, runs in $(STUDY)"
 

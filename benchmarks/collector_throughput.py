@@ -24,8 +24,8 @@ from collections.abc import Iterator
 
 import torch
 
-from torchrl_actionspaces import make
 from torchrl_actionspaces.recipes import RECIPES
+from torchrl_actionspaces.training import make
 
 BUILD_COLLECTOR = make.make_collector
 

@@ -11,7 +11,7 @@ steps, so 500 gradient steps and two PPO updates). Every probe is compared bit f
 against the same probe under `native`: the rollout's every observation, reward and
 flag; a run's episodes (end step, score, return) and its checkpoint's tensors (networks,
 optimiser). Prints the table, with each probe's CPU seconds. With --portable every
-probe runs with `portable=true` settings too (torchrl_actionspaces/portable.py), so
+probe runs with `portable=true` settings too (torchrl_actionspaces/training/portable.py), so
 that the table says whether portable mode hides each library's dispatch.
 
     python benchmarks/cpu_dependence.py --speed 3
@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from torchrl_actionspaces.portable import PORTABLE_ENV
+from torchrl_actionspaces.training.portable import PORTABLE_ENV
 
 ROOT = Path(__file__).resolve().parents[1]
 CELL = ("task=peg_insertion", "controller=impedance", "logger.backend=none", "progress=false")

@@ -38,7 +38,7 @@ from torch import nn
 import torchrl_actionspaces.gymnasium_envs as gym_envs
 from torchrl_actionspaces.algorithms.sac import CompiledSACUpdate
 from torchrl_actionspaces.recipes import RECIPES
-from torchrl_actionspaces.runs import code_version
+from torchrl_actionspaces.training.runs import code_version
 
 
 class TimedCompiledUpdate(CompiledSACUpdate):

@@ -25,10 +25,10 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from torchrl_actionspaces import TASKS, make_env
-from torchrl_actionspaces.evaluate import evaluate_policy, write_gif, write_video
-from torchrl_actionspaces.policy import load_policies
 from torchrl_actionspaces.registry import ALGORITHMS, controller_label, task_label
 from torchrl_actionspaces.study import CONTROLLER_ORDER
+from torchrl_actionspaces.training.evaluation import evaluate_policy, write_gif, write_video
+from torchrl_actionspaces.training.policy import load_policies
 
 IMAGES = Path(__file__).parent / "images"
 VIDEOS = Path(__file__).parent / "results" / "study" / "videos"

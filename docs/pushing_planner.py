@@ -31,9 +31,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from torchrl_actionspaces.config import load_config
-from torchrl_actionspaces.make import make_training_env
 from torchrl_actionspaces.recipes import config_path
+from torchrl_actionspaces.training.config import load_config
+from torchrl_actionspaces.training.make import make_training_env
 
 RECIPE = config_path("ppo")
 OUT = Path(__file__).parent / "results" / "pushing"

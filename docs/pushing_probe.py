@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from torchrl_actionspaces.evaluate import evaluation_env, run_episodes
-from torchrl_actionspaces.policy import LoadedPolicy, load_policies
 from torchrl_actionspaces.registry import controller_label
 from torchrl_actionspaces.study import CONTROLLER_ORDER
+from torchrl_actionspaces.training.evaluation import evaluation_env, run_episodes
+from torchrl_actionspaces.training.policy import LoadedPolicy, load_policies
 
 RESULTS = Path(__file__).parent / "results"
 SAMPLED = 32

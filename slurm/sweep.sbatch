@@ -2,7 +2,7 @@
 # One cell's recipe process per array task, from a file of run commands (one per line:
 # a cell's pending seeds, trained side by side), e.g.
 #
-#   python -m torchrl_actionspaces.sweep --study --root runs/study \
+#   python -m torchrl_actionspaces.study.sweep --study --root runs/study \
 #       --write-commands runs/study/commands.txt
 #   sbatch --array=1-$(wc -l < runs/study/commands.txt)%100 slurm/sweep.sbatch runs/study/commands.txt
 #
@@ -39,7 +39,7 @@ next_group() {
 import sys
 from pathlib import Path
 
-from torchrl_actionspaces.config import parse_seeds
+from torchrl_actionspaces.training.config import parse_seeds
 from torchrl_actionspaces.study.plan import checkpoint_frames, seed_state
 
 cell, frames = Path(sys.argv[1]), int(sys.argv[2])

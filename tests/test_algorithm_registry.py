@@ -13,14 +13,15 @@ from test_recipes import run
 
 from torchrl_actionspaces import registry
 from torchrl_actionspaces.analysis.__main__ import main as analysis_main
-from torchrl_actionspaces.config import load_config
-from torchrl_actionspaces.defaults import controller_defaults, default_reward_scale
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.evaluate import evaluate_policy
-from torchrl_actionspaces.export import export_actors, load_actor
-from torchrl_actionspaces.make import make_env
-from torchrl_actionspaces.policy import load_policies
+from torchrl_actionspaces.registry import controller_defaults, default_reward_scale
 from torchrl_actionspaces.study import sweep
+from torchrl_actionspaces.tools.export import export_actors
+from torchrl_actionspaces.training.actors import load_actor
+from torchrl_actionspaces.training.config import load_config
+from torchrl_actionspaces.training.evaluation import evaluate_policy
+from torchrl_actionspaces.training.make import make_env
+from torchrl_actionspaces.training.policy import load_policies
 
 
 def _toy_act(agents, obs, deterministic):

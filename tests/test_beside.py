@@ -1,4 +1,4 @@
-"""The second study's table beside the first (`torchrl_actionspaces.beside`): per cell the
+"""The second study's table beside the first (`torchrl_actionspaces.analysis.beside`): per cell the
 corrections that apply, both studies' medians and the seeds at the criterion, and the
 committed table is what the committed records give."""
 

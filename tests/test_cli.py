@@ -166,12 +166,12 @@ def test_analysis_reports_a_crash_as_a_crash(tmp_path, monkeypatch):
             "sac.py: error: total_frames must be positive, got -5",
         ),
         (
-            ["-m", "torchrl_actionspaces.sweep", "--dry-run", "--seeds", "0-x"],
-            'python -m torchrl_actionspaces.sweep: error: seeds must look like "0-4" or '
+            ["-m", "torchrl_actionspaces.study.sweep", "--dry-run", "--seeds", "0-x"],
+            'python -m torchrl_actionspaces.study.sweep: error: seeds must look like "0-4" or '
             "\"0,3,7\", got '0-x'",
         ),
         (
-            ["-m", "torchrl_actionspaces.sweep", "--jobs", "0", "--tasks", "hammer"],
+            ["-m", "torchrl_actionspaces.study.sweep", "--jobs", "0", "--tasks", "hammer"],
             "sweep.py: error: jobs must be positive, got 0",
         ),
         (

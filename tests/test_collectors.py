@@ -11,11 +11,11 @@ import pytest
 import torch
 from test_recipes import RECIPES, SCRIPTS, run
 
-from torchrl_actionspaces import make
 from torchrl_actionspaces.algorithms.ensemble import AgentGenerators
 from torchrl_actionspaces.algorithms.sac import SACAgents, SACAgentsPolicy, make_sac_networks
-from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.training import make
+from torchrl_actionspaces.training.config import load_config
 
 WORKER_FAILURE = "this env cannot be built in a collector worker"
 
@@ -102,7 +102,7 @@ def test_worker_options_refused_up_front(tmp_path):
 # a PPO run whose env factory raises in the workers only, printing when
 FAILING_RUN = f"""
 import multiprocessing, runpy, sys, time
-from torchrl_actionspaces import make
+from torchrl_actionspaces.training import make
 
 build_env = make.make_training_env
 

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
-from torchrl_actionspaces import compact
 from torchrl_actionspaces.analysis.results import find_runs, load_run
 from torchrl_actionspaces.analysis.tables import make_table, table_markdown
+from torchrl_actionspaces.records import compact
 
 STUDY = Path(__file__).resolve().parents[1] / "docs" / "results" / "study"
 CELLS = ["ppo/hammer/joint_pd", "sac/pushing/impedance"]  # reached by every seed; by none

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from torchrl_actionspaces.config import load_config, parse_value
 from torchrl_actionspaces.recipes import RECIPES
+from torchrl_actionspaces.training.config import load_config, parse_value
 
 ROOT = Path(__file__).resolve().parents[1]
 

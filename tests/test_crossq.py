@@ -29,7 +29,7 @@ from torchrl_actionspaces.algorithms.crossq import (
 from torchrl_actionspaces.algorithms.ensemble import AgentGenerators, agent_slice, stack_agents
 from torchrl_actionspaces.algorithms.offpolicy import AgentReplayBuffer
 from torchrl_actionspaces.algorithms.sac import LOG_STD_MAX, LOG_STD_MIN, squashed_sample
-from torchrl_actionspaces.runs import optimizer_template
+from torchrl_actionspaces.training.runs import optimizer_template
 
 OBS, ACT, BATCH, K = 11, 4, 256, 3
 GAMMA, WARMUP = 0.99, 10

@@ -241,7 +241,7 @@ def test_every_file_the_page_names_exists(page):
 @pytest.mark.parametrize("page", GUIDES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_every_module_and_symbol_the_page_names_exists(page):
     """`torchrl_actionspaces.x.y` anywhere, and `module.name` in inline code for a module
-    of the package (`defaults.controller_defaults`, `registry.study_controllers`)."""
+    of the package (`registry.controller_defaults`, `registry.study_controllers`)."""
     text = page.read_text()
     missing = []
     for dotted in set(re.findall(r"\btorchrl_actionspaces(?:\.[A-Za-z_]\w*)+", text)):
@@ -327,7 +327,7 @@ def sweep_commands(page: Path) -> list[list[str]]:
     marks and a line's trailing comment dropped), as argument lists after the module."""
     lines = [re.sub(r"^#\s*", "", line) for line in page.read_text().splitlines()]
     text = re.sub(r"\\\n\s*", " ", "\n".join(lines))
-    found = re.findall(r"^\s*python -m torchrl_actionspaces\.sweep\b([^\n#`]*)", text, re.M)
+    found = re.findall(r"^\s*python -m torchrl_actionspaces\.study\.sweep\b([^\n#`]*)", text, re.M)
     return [shlex.split(args) for args in found]
 
 
@@ -363,8 +363,8 @@ def test_the_readmes_evaluate_commands_write_nothing_into_committed_folders():
     text = README.read_text()
     blocks = re.sub(r"\\\n\s*", " ", "\n".join(fenced_blocks(text)))  # one command a line
     prose = re.sub(r"```.*?```", "", text, flags=re.S).replace("\n", " ")  # spans may wrap
-    found = re.findall(r"python -m torchrl_actionspaces\.evaluate\b([^\n#]*)", blocks)
-    found += re.findall(r"`python -m torchrl_actionspaces\.evaluate\b([^`]*)`", prose)
+    found = re.findall(r"python -m torchrl_actionspaces\.tools\.evaluate\b([^\n#]*)", blocks)
+    found += re.findall(r"`python -m torchrl_actionspaces\.tools\.evaluate\b([^`]*)`", prose)
     commands = [shlex.split(args) for args in found]
     assert any(args[0].startswith("docs/") for args in commands)  # a committed actor
     for args in commands:

@@ -10,8 +10,8 @@ import zipfile
 import numpy as np
 import pytest
 
-from torchrl_actionspaces import episodes
-from torchrl_actionspaces.episodes import read_episodes
+from torchrl_actionspaces.records import episodes
+from torchrl_actionspaces.records.episodes import read_episodes
 
 VALUES = np.float32([0.1, 1 / 3, -2.5e-7, 0.8, np.nan]).astype(np.float64)
 

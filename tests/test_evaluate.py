@@ -9,9 +9,9 @@ from tensordict.nn import TensorDictModule
 from test_recipes import SMALL, recipe, run
 
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.evaluate import evaluate, main
-from torchrl_actionspaces.make import make_training_env
-from torchrl_actionspaces.policy import load_policies
+from torchrl_actionspaces.tools.evaluate import evaluate, main
+from torchrl_actionspaces.training.make import make_training_env
+from torchrl_actionspaces.training.policy import load_policies
 
 SHORT = {
     "ppo": ["task=pushing", "controller=impedance", "frames_per_batch=256", "total_frames=512"],

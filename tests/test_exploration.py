@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 import torch
 
-from torchrl_actionspaces.analysis.exploration import (
+from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.study.exploration import (
     cell_config,
     critic_lag_steps,
     explore,
     explore_cell,
     main,
 )
-from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.make import make_training_env
+from torchrl_actionspaces.training.make import make_training_env
 
 
 def test_critic_lag_is_the_clipped_updates_times_the_batch():

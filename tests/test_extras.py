@@ -8,8 +8,8 @@ import sys
 import pytest
 
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.runs import make_logger
 from torchrl_actionspaces.study import launchers
+from torchrl_actionspaces.training.runs import make_logger
 
 
 def test_the_wandb_logger_without_wandb_names_the_extra(monkeypatch, tmp_path):

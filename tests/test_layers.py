@@ -1,9 +1,22 @@
-"""The package's layers: the library (envs, controllers, algorithms, recipes, training
-runtime), the study (`torchrl_actionspaces.study`: plan, launchers, publishing) and the
-analysis (`torchrl_actionspaces.analysis`). The library imports neither of the others,
-the two import not each other, and no module imports itself through others (the
-import graph has no cycle). The installed package plans a sweep without the source
-tree's recipes/ folder."""
+"""The package's layers, each importing only the layers below it (`ALLOWED`), and the
+import graph without a cycle:
+
+    errors, cli                    the bad-input convention and the entry points' runner
+    records                        a run's published records and the measures on them
+    envs                           the batched MuJoCo tasks, the arm, rotations, rendering
+    transforms, algorithms         the controllers (on envs); the losses and stacked agents
+    registry                       tasks, controllers and algorithms by name
+    training                       the runtime the recipes share (settings, env, runs,
+                                   policies, rollouts, videos, actors)
+    the package root, recipes      make_env and the gymnasium ids; the recipes
+    study                          the studies' definitions, sweep and experiments
+    analysis                       tables and figures from records
+    tools                          command-line programs on runs (evaluate, export, ...)
+
+The analysis reads records, the registry, a run's settings (`training.config`, the
+profiles' rows) and the studies' definitions (the package `study` alone); it runs
+nothing. The installed package plans a sweep without the source tree's recipes/ folder.
+"""
 
 import ast
 import os
@@ -17,16 +30,6 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "torchrl_actionspaces"
-# `python -m torchrl_actionspaces.<name>` entry points kept where the documented
-# commands have them, each forwarding to its layer's module
-ENTRY_POINTS = {
-    "torchrl_actionspaces.sweep": "study",
-    "torchrl_actionspaces.ablation": "analysis",
-    "torchrl_actionspaces.beside": "analysis",
-    "torchrl_actionspaces.exploration": "analysis",
-}
-
-
 def module_name(path: Path) -> str:
     parts = path.relative_to(ROOT).with_suffix("").parts
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
@@ -35,15 +38,47 @@ def module_name(path: Path) -> str:
 MODULES = {module_name(path): path for path in PACKAGE.rglob("*.py")}
 
 
+PACKAGES = ("records", "envs", "transforms", "algorithms", "training", "tools", "study")
+ALLOWED = {
+    "base": {"base"},
+    "records": {"base", "records"},
+    "envs": {"base", "envs"},
+    "transforms": {"base", "envs", "transforms"},
+    "algorithms": {"base", "algorithms"},
+    "registry": {"base", "envs", "transforms", "algorithms", "registry"},
+    "training": {"base", "records", "envs", "transforms", "algorithms", "registry", "training"},
+}
+ALLOWED["root"] = ALLOWED["training"] | {"root"}
+ALLOWED["recipes"] = ALLOWED["training"] | {"recipes"}
+ALLOWED["tools"] = ALLOWED["training"] | {"analysis", "study definition", "tools"}
+ALLOWED["study"] = ALLOWED["training"] | {"study", "study definition"}
+ALLOWED["study definition"] = {"base", "registry"}
+ALLOWED["analysis"] = {"base", "records", "registry", "study definition", "analysis"}
+SETTINGS = {"torchrl_actionspaces.training.config", "torchrl_actionspaces.training.profiles"}
+
+
 def layer(module: str) -> str:
-    if module in ENTRY_POINTS:
-        return ENTRY_POINTS[module]
-    for name in ("study", "analysis"):
-        if module == f"torchrl_actionspaces.{name}" or module.startswith(
-            f"torchrl_actionspaces.{name}."
-        ):
-            return name
-    return "library"
+    """The layer of a module of the package (see the module's docstring)."""
+    name = module.removeprefix("torchrl_actionspaces").removeprefix(".")
+    top = name.split(".")[0]
+    if name in ("errors", "cli"):
+        return "base"
+    if name in ("registry", "recipes"):  # recipes/__init__: where the recipe files are
+        return "registry"
+    if name in ("", "gymnasium_envs"):
+        return "root"
+    if name == "study":
+        return "study definition"
+    if top in PACKAGES or top in ("recipes", "analysis"):
+        return top
+    raise AssertionError(f"{module}: no layer")
+
+
+def allowed(importer: str, target: str) -> bool:
+    """Whether module `importer` may import module `target` of the package."""
+    if layer(importer) == "analysis" and target in SETTINGS:
+        return True
+    return layer(target) in ALLOWED[layer(importer)]
 
 
 def imports(module: str) -> set[str]:
@@ -104,20 +139,21 @@ def test_no_module_imports_names_from_the_package_root():
     assert not offenders
 
 
-@pytest.mark.parametrize(
-    ("importer", "forbidden"),
-    [("library", {"study", "analysis"}), ("analysis", {"study"}), ("study", {"analysis"})],
-)
-def test_each_layer_imports_only_what_is_below_it(importer, forbidden):
+def test_each_layer_imports_only_the_layers_below_it():
     crossing = sorted(
-        f"{module} -> {target}"
+        f"{module} ({layer(module)}) -> {target} ({layer(target)})"
         for module, targets in GRAPH.items()
-        if layer(module) == importer
         for target in targets
-        if layer(target) in forbidden
+        if not allowed(module, target)
     )
     assert not crossing
-    assert {layer(m) for m in MODULES} == {"library", "study", "analysis"}
+
+
+def test_the_package_root_holds_only_its_entry_points():
+    """make_env and the registry's views (`__init__`), the registry, the bad-input
+    errors, the command lines' runner and the gymnasium ids."""
+    root = {path.name for path in PACKAGE.glob("*.py")}
+    assert root == {"__init__.py", "registry.py", "errors.py", "cli.py", "gymnasium_envs.py"}
 
 
 CHECK_IMPORTS = """
@@ -131,17 +167,26 @@ print("submitit" if "submitit" in sys.modules else "")
 """
 
 
+LIBRARY = ("base", "records", "envs", "transforms", "algorithms", "registry", "training")
+
+
 @pytest.mark.parametrize(
     ("name", "forbidden"),
     [
-        ("library", "torchrl_actionspaces.study,torchrl_actionspaces.analysis"),
-        ("analysis", "torchrl_actionspaces.study"),
+        (
+            "library",
+            "torchrl_actionspaces.tools,torchrl_actionspaces.study,torchrl_actionspaces.analysis",
+        ),
+        ("analysis", "torchrl_actionspaces.tools,torchrl_actionspaces.study."),
     ],
 )
 def test_a_fresh_interpreter_importing_a_layer_loads_nothing_above_it(name, forbidden):
     """Every module of the layer imported in one fresh interpreter: none of the layers
     above it is loaded, nor (for the library and the analysis) submitit."""
-    modules = sorted(m for m in MODULES if layer(m) == name and not m.endswith("__main__"))
+    layers = LIBRARY if name == "library" else ("analysis",)
+    modules = sorted(
+        m for m in MODULES if layer(m) in layers and not m.endswith("__main__")
+    )
     done = subprocess.run(
         [sys.executable, "-c", CHECK_IMPORTS, forbidden, *modules],
         capture_output=True,
@@ -176,7 +221,7 @@ def test_the_installed_package_plans_a_sweep_without_the_source_tree(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(site)}
     root = tmp_path / "runs"
     done = subprocess.run(
-        [sys.executable, "-m", "torchrl_actionspaces.sweep", "--root", str(root),
+        [sys.executable, "-m", "torchrl_actionspaces.study.sweep", "--root", str(root),
          "--tasks", "hammer", "--controllers", "torque", "--algorithms", "ppo,sac",
          "--seeds", "0", "--study", "--dry-run"],
         capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env,

@@ -8,8 +8,8 @@ from torchrl.envs import Compose, RewardSum, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
 from torchrl_actionspaces import CONTROLLERS, TASKS, make_env
-from torchrl_actionspaces.defaults import controller_defaults
 from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.registry import controller_defaults
 from torchrl_actionspaces.transforms import ControllerTransform
 
 COMBOS = [(t, c) for t in TASKS for c in CONTROLLERS]

@@ -5,7 +5,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from torchrl_actionspaces.measure import EpisodeTracker, steps_to_criterion
+from torchrl_actionspaces.records.measure import EpisodeTracker, steps_to_criterion
 
 
 def test_reached_at_the_first_full_window_above_criterion():

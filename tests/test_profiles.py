@@ -10,21 +10,26 @@ import pytest
 import torch
 from plant import FreeSpacePlant
 
-from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.envs import HammerEnv, PegInsertionEnv, PushingEnv
 from torchrl_actionspaces.envs.peg_insertion import site_pose_ik
 from torchrl_actionspaces.envs.pushing import INITIAL_Q, PEG_DOWN
-from torchrl_actionspaces.make import make_env, make_training_env
-from torchrl_actionspaces.profiles import (
+from torchrl_actionspaces.envs.robot import (
+    JOINT_LIMIT_RAD,
+    TORQUE_LIMIT_NM,
+    robot_model,
+    subtree_mass,
+)
+from torchrl_actionspaces.envs.rotations import mat_to_rotvec, rotvec_to_mat
+from torchrl_actionspaces.recipes import RECIPES
+from torchrl_actionspaces.registry import CONTROLLERS, TASKS
+from torchrl_actionspaces.training.config import load_config
+from torchrl_actionspaces.training.make import make_env, make_training_env
+from torchrl_actionspaces.training.profiles import (
     CORRECTIONS,
     DIFFERENCES,
     difference_values,
     profile_overrides,
 )
-from torchrl_actionspaces.recipes import RECIPES
-from torchrl_actionspaces.registry import CONTROLLERS, TASKS
-from torchrl_actionspaces.robot import JOINT_LIMIT_RAD, TORQUE_LIMIT_NM, robot_model, subtree_mass
-from torchrl_actionspaces.rotations import mat_to_rotvec, rotvec_to_mat
 from torchrl_actionspaces.transforms import InverseDynamicsController, JointPDController
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -464,7 +469,7 @@ def test_released_pushing_orientation_term_counts_the_turn_about_the_peg_axis():
 def test_profile_markdown_lists_each_cells_settings():
     """The printed list is profile_overrides per cell: released joint PD on hammering sets
     the unscaled Kd and the 31-step episode; the paper profile sets nothing anywhere."""
-    from torchrl_actionspaces.profiles import profile_markdown
+    from torchrl_actionspaces.training.profiles import profile_markdown
 
     text = profile_markdown("released", ["ppo"], ["hammer"], ["joint_pd", "torque"])
     joint_pd, torque = text.splitlines()[2:]

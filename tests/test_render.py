@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from torchrl_actionspaces import TASKS, make_env
-from torchrl_actionspaces.render import gl_backend
-from torchrl_actionspaces.robot import LINKS
+from torchrl_actionspaces.envs.render import gl_backend
+from torchrl_actionspaces.envs.robot import LINKS
 
 # geoms of the task objects the camera must show, by body name
 TASK_BODIES = {"peg_insertion": ("hole",), "hammer": ("nail", "nail_block"), "pushing": ("block",)}
@@ -101,7 +101,7 @@ def test_training_works_without_gl_and_rendering_names_the_library():
     package imports and an env steps; render alone fails, naming libosmesa6."""
     code = (
         "from torchrl_actionspaces import make_env\n"
-        "from torchrl_actionspaces.render import RenderingUnavailableError\n"
+        "from torchrl_actionspaces.envs.render import RenderingUnavailableError\n"
         "env = make_env('hammer', 'torque')\n"
         "assert env.rollout(3, break_when_any_done=False).shape[-1] == 3\n"
         "try:\n"

@@ -14,17 +14,17 @@ import pytest
 import torch
 from packaging.requirements import Requirement
 
-from torchrl_actionspaces import portable
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.portable import PORTABLE_ENV, enter_portable
-from torchrl_actionspaces.rerun import (
+from torchrl_actionspaces.tools.rerun import (
     cell_record,
     compare_episodes,
     newest,
     normalise,
     read_lock,
 )
-from torchrl_actionspaces.runs import cpu_info
+from torchrl_actionspaces.training import portable
+from torchrl_actionspaces.training.portable import PORTABLE_ENV, enter_portable
+from torchrl_actionspaces.training.runs import cpu_info
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = ROOT / "docs" / "results" / "study"

@@ -9,9 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from torchrl_actionspaces import profiles, registry
+from torchrl_actionspaces import registry
 from torchrl_actionspaces.analysis import report, results, tables
 from torchrl_actionspaces.study import STUDY_FIRST_PASS
+from torchrl_actionspaces.training import profiles
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"

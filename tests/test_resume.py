@@ -11,8 +11,8 @@ from tensordict import TensorDictBase
 from test_cli import cli_error
 from test_recipes import RECIPES, SMALL, read_episodes, recipe
 
-from torchrl_actionspaces.config import config_seeds, load_config, recipe_config
 from torchrl_actionspaces.errors import InputError, MissingInputError
+from torchrl_actionspaces.training.config import config_seeds, load_config, recipe_config
 
 # N, the checkpoint's frame count: not a multiple of the 30-step episode, so episodes
 # are under way in every world when the run stops

@@ -1,4 +1,4 @@
-"""The robustness grid (`torchrl_actionspaces.robustness`): each row reaches the world or
+"""The robustness grid (`torchrl_actionspaces.study.zero_shot`): each row reaches the world or
 the controller it names, and an evaluation of an exported actor under the grid is what
 the evaluator gives for the same actor and settings."""
 
@@ -10,13 +10,13 @@ import pytest
 import torch
 from test_beside import record
 
-from torchrl_actionspaces import robustness
 from torchrl_actionspaces.analysis import robustness as analysis_robustness
-from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.errors import InputError, MissingInputError
-from torchrl_actionspaces.evaluate import evaluation_env
-from torchrl_actionspaces.export import FORMAT
 from torchrl_actionspaces.recipes import RECIPES
+from torchrl_actionspaces.study import zero_shot as robustness
+from torchrl_actionspaces.training.actors import FORMAT
+from torchrl_actionspaces.training.config import load_config
+from torchrl_actionspaces.training.evaluation import evaluation_env
 
 SCALE = np.linspace(0.1, 1.0, 28)  # hammering: 28 observation entries
 BUDGET = 1_000_000  # steps per seed of the run records made here

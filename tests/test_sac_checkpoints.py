@@ -13,7 +13,8 @@ from test_recipes import run
 
 from torchrl_actionspaces.algorithms.ensemble import stack_agents
 from torchrl_actionspaces.analysis import sac_checkpoints
-from torchrl_actionspaces.analysis.sac_checkpoints import (
+from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.tools.sac_checkpoints import (
     MARKDOWN_COLUMNS,
     CheckpointMeasure,
     CheckpointRow,
@@ -21,10 +22,9 @@ from torchrl_actionspaces.analysis.sac_checkpoints import (
     evaluation_episodes,
     tip_distance_m,
 )
-from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.evaluate import evaluate_policy
-from torchrl_actionspaces.policy import LoadedPolicy
-from torchrl_actionspaces.runs import load_checkpoint
+from torchrl_actionspaces.training.evaluation import evaluate_policy
+from torchrl_actionspaces.training.policy import LoadedPolicy
+from torchrl_actionspaces.training.runs import load_checkpoint
 
 EPISODE = 4  # steps per episode in the hand-made buffer
 

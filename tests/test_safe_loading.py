@@ -18,11 +18,12 @@ from test_cli import cli_error
 from test_recipes import SMALL, recipe, run
 from test_resume import assert_identical
 
-from torchrl_actionspaces import convert_checkpoints, evaluate
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.export import export_actors, load_actor
-from torchrl_actionspaces.policy import load_policies
-from torchrl_actionspaces.runs import load_checkpoint
+from torchrl_actionspaces.tools import convert_checkpoints, evaluate
+from torchrl_actionspaces.tools.export import export_actors
+from torchrl_actionspaces.training.actors import load_actor
+from torchrl_actionspaces.training.policy import load_policies
+from torchrl_actionspaces.training.runs import load_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -125,7 +126,8 @@ def test_an_old_checkpoint_is_refused_until_converted_and_then_resumes(trained, 
     argv.append("logger.backend=none")
     message = cli_error(capsys, recipe("ppo").main, argv)
     assert "numpy" in message
-    assert f"`python -m torchrl_actionspaces.convert_checkpoints {run_dir / 'seed0'}`" in message
+    command = f"python -m torchrl_actionspaces.tools.convert_checkpoints {run_dir / 'seed0'}"
+    assert f"`{command}`" in message
     gc.collect()  # the refused run's lock on the seed lives as long as its objects
 
     assert convert_checkpoints.main([str(run_dir)]) == 0

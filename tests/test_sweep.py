@@ -18,12 +18,18 @@ import numpy as np
 import pytest
 import submitit
 
-from torchrl_actionspaces import episodes, registry
+from torchrl_actionspaces import registry
 from torchrl_actionspaces.analysis.results import find_runs
 from torchrl_actionspaces.analysis.tables import make_table, table_markdown
-from torchrl_actionspaces.config import load_config, parse_frames, parse_list, parse_seeds
-from torchrl_actionspaces.runs import AgentRuns, RunInUseError, lock_run_dir, run_dir_holder
+from torchrl_actionspaces.records import episodes
 from torchrl_actionspaces.study import CONTROLLER_ORDER, launchers, plan, publish, sweep
+from torchrl_actionspaces.training.config import load_config, parse_frames, parse_list, parse_seeds
+from torchrl_actionspaces.training.runs import (
+    AgentRuns,
+    RunInUseError,
+    lock_run_dir,
+    run_dir_holder,
+)
 
 TINY = ["num_envs=2", "frames_per_batch=256", "logger.backend=none"]
 
@@ -469,7 +475,7 @@ def test_a_seed_being_trained_is_locked_against_a_second_run(tmp_path, capsys):
 HOLD_LOCK = """
 import sys, time
 from pathlib import Path
-from torchrl_actionspaces.runs import lock_run_dir
+from torchrl_actionspaces.training.runs import lock_run_dir
 handle = lock_run_dir(Path(sys.argv[1]))
 print("locked", flush=True)
 time.sleep(600)
@@ -588,5 +594,6 @@ def test_a_bad_sweep_argument_is_one_error_line(capsys, argv, message):
         sweep.main([*argv, "--dry-run"])
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith("python -m torchrl_actionspaces.sweep: error: ")
+    assert err.count("\n") == 1
+    assert err.startswith("python -m torchrl_actionspaces.study.sweep: error: ")
     assert message in err, err

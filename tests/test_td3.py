@@ -25,7 +25,7 @@ from torchrl_actionspaces.algorithms.td3 import (
     td3_critic_loss,
     td3_update,
 )
-from torchrl_actionspaces.runs import optimizer_template
+from torchrl_actionspaces.training.runs import optimizer_template
 
 OBS, ACT, BATCH, K = 11, 4, 100, 3
 GAMMA, TAU, LR = 0.99, 0.005, 1e-3

@@ -26,7 +26,7 @@ import numpy as np
 
 from torchrl_actionspaces import registry
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.make import make_env
+from torchrl_actionspaces.training.make import make_env
 
 # The ids' algorithm: the paper's with a squashed policy (SAC), whose box is the range
 # its actions cover, as a gymnasium action space is (`action_space.sample()` draws from it)

@@ -7,7 +7,7 @@ controller is its transform class, label, colour, gymnasium name, action bound p
 action family, its column in the paper's study and the released code's settings of it;
 an algorithm is its recipe, its action family, how its agents are built, act and are
 exported, its budget in a study and its reward scale. `make_env`,
-`defaults.controller_defaults`, the profiles, the gymnasium ids, the sweep, evaluation,
+`controller_defaults`, the profiles, the gymnasium ids, the sweep, evaluation,
 export and the analysis all read these entries, so a new controller is its class and one
 `Controller` entry below (or `register_controller` at run time), a new task its env
 class and one `Task` entry, a new algorithm its recipe and one `Algorithm` entry.
@@ -18,6 +18,7 @@ order; `ALGORITHMS` name -> entry.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,9 +35,9 @@ from torchrl_actionspaces.algorithms.ppo import PPOAgents, make_ppo_actor_critic
 from torchrl_actionspaces.algorithms.sac import SACAgents, make_sac_networks
 from torchrl_actionspaces.algorithms.td3 import TD3Agents, make_td3_networks
 from torchrl_actionspaces.envs import ArmTaskEnv, HammerEnv, PegInsertionEnv, PushingEnv
+from torchrl_actionspaces.envs.robot import JOINT_LIMIT_RAD
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.recipes import RECIPES
-from torchrl_actionspaces.robot import JOINT_LIMIT_RAD
 from torchrl_actionspaces.transforms import (
     ControllerTransform,
     ImpedanceController,
@@ -234,6 +235,19 @@ def _in_paper_order(entries: dict) -> tuple[tuple[str, ...], tuple[str, ...]]:
     paper.sort(key=lambda e: e.paper_order)
     others = [e for e in entries.values() if e.paper_order is None]
     return tuple(e.name for e in paper), tuple(e.name for e in others)
+
+
+def controller_defaults(controller_name: str, algorithm_name: str) -> dict[str, Any]:
+    """Controller settings `make_env` gives beneath the user's (the bound, and for a
+    squashed policy with inverse dynamics its scale and gain): the controller entry's for
+    the algorithm's action family, a copy."""
+    family = algorithm(algorithm_name).family
+    return copy.deepcopy(dict(controller(controller_name).defaults[family]))
+
+
+def default_reward_scale(task_name: str, algorithm_name: str) -> float:
+    """The reward scale of a run whose `reward_scale` is null: the algorithm's rule."""
+    return algorithm(algorithm_name).reward_scale(task_name)
 
 
 def controller_label(name: str) -> str:

@@ -23,9 +23,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-from torchrl_actionspaces import episodes, profiles
 from torchrl_actionspaces.analysis import ablation, report
+from torchrl_actionspaces.records import episodes
 from torchrl_actionspaces.study import publish
+from torchrl_actionspaces.training import profiles
 
 RESULTS = Path(__file__).resolve().parent
 STUDY = RESULTS / "study"

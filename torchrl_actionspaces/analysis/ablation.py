@@ -1,6 +1,6 @@
 """The ablation's table and curves: one setting per subdirectory of a root.
 
-    python -m torchrl_actionspaces.ablation docs/results/ablation/runs \
+    python -m torchrl_actionspaces.analysis.ablation docs/results/ablation/runs \
         --out docs/results/ablation
 
 ROOT/<setting>/ holds a sweep's run directories (any layout the analysis finds). For each
@@ -30,9 +30,9 @@ from torchrl_actionspaces import registry
 from torchrl_actionspaces.analysis.curves import GRID_POINTS, curve_band, plt, save_figure
 from torchrl_actionspaces.analysis.results import RunResult, find_runs
 from torchrl_actionspaces.cli import run_cli
-from torchrl_actionspaces.config import parse_frames, parse_list, parse_seeds
 from torchrl_actionspaces.errors import InputError, MissingInputError
 from torchrl_actionspaces.registry import ALGORITHMS, algorithm_label, controller_label, task_label
+from torchrl_actionspaces.training.config import parse_frames, parse_list, parse_seeds
 
 
 def load_settings(
@@ -162,11 +162,11 @@ def plot(settings: dict[str, list[RunResult]], out: Path) -> list[Path]:
     return save_figure(fig, [out / "curves.png", out / "curves.pdf"], dpi=110)
 
 
-PROG = "python -m torchrl_actionspaces.ablation"
+PROG = "python -m torchrl_actionspaces.analysis.ablation"
 
 
 def readme_command(readme: Path) -> list[str]:
-    """The arguments of the first `python -m torchrl_actionspaces.ablation` command in
+    """The arguments of the first `python -m torchrl_actionspaces.analysis.ablation` command in
     `readme` (up to the end of its code block, lines joined at trailing backslashes)."""
     text = readme.read_text()
     start = text.index(PROG) + len(PROG)

@@ -3,7 +3,7 @@
 criterion, and the second's over 100 and over 500 episodes, with the seeds that reached;
 and their learning curves beside the first study's (beside.png, beside.pdf next to --out).
 
-    python -m torchrl_actionspaces.beside docs/results/reproduction \
+    python -m torchrl_actionspaces.analysis.beside docs/results/reproduction \
         --first docs/results/study --out docs/results/reproduction/analysis/beside.md
 
 Cells as in `analysis` (median over seeds [95% bootstrap interval] (seeds counted), a run
@@ -21,25 +21,18 @@ import numpy as np
 from matplotlib import pyplot as plt
 from matplotlib.lines import Line2D
 
+from torchrl_actionspaces import registry
 from torchrl_actionspaces.analysis.curves import GRID_POINTS, curve_band, save_figure
 from torchrl_actionspaces.analysis.results import find_runs
 from torchrl_actionspaces.analysis.tables import Cell, Table, make_table, row_label
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.profiles import CORRECTIONS
 from torchrl_actionspaces.registry import controller_color, controller_label
+from torchrl_actionspaces.study import SECOND_STUDY
+from torchrl_actionspaces.training.profiles import CORRECTIONS
 
 WINDOWS = (100, 500)
 EVERY_CELL = ("window_500",)  # corrections that change the measurement, not the cell
-# The second study's cells (docs/results/reproduction/commands.sh): algorithm, task,
-# controllers; the paper reached the criterion in each but SAC pushing with torque.
-SECOND_STUDY = {
-    ("ppo", "pushing"): ("impedance", "inverse_dynamics", "joint_pd", "torque"),
-    ("sac", "peg_insertion"): ("inverse_dynamics", "joint_pd", "torque"),
-    ("sac", "hammer"): ("joint_pd",),
-    ("sac", "pushing"): ("impedance", "inverse_dynamics", "joint_pd", "torque"),
-}
-GRID_CONTROLLERS = ("impedance", "inverse_dynamics", "joint_pd", "torque")
 RUN_NAME = re.compile(r"(\w+)/(\w+)/(\w+)/seed\d+")
 
 
@@ -109,11 +102,11 @@ def grid_markdown(table: Table) -> str:
     """The second study as Table I: a row per algorithm x task it holds, its cells'
     medians over 100 episodes; "running" for a cell with no seed yet, "" for a cell
     outside it (the first study's stands)."""
-    header = [""] + [controller_label(c) for c in GRID_CONTROLLERS]
+    header = [""] + [controller_label(c) for c in registry.study_controllers()]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for (algorithm, task), controllers in SECOND_STUDY.items():
         row = [row_label(algorithm, task)]
-        for controller in GRID_CONTROLLERS:
+        for controller in registry.study_controllers():
             cell = table.cells.get((algorithm, task, controller), Cell())
             row.append(
                 cell.text() if cell.values else "running" if controller in controllers else ""
@@ -155,7 +148,7 @@ def plot_beside(first: Table, second: Table, out: Path) -> list[Path]:
         ax.set_ylabel("rolling task score (100 episodes)")
     handles = [
         Line2D([], [], color=controller_color(c), label=controller_label(c))
-        for c in GRID_CONTROLLERS
+        for c in registry.study_controllers()
     ]
     handles += [
         Line2D([], [], color="gray", ls="-", label="second study (reproduction)"),
@@ -192,7 +185,7 @@ def beside_text(reference: Table, tables: dict[int, Table]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m torchrl_actionspaces.beside", description=__doc__.split("\n\n")[0]
+        prog="python -m torchrl_actionspaces.analysis.beside", description=__doc__.split("\n\n")[0]
     )
     parser.add_argument("second", type=Path, help="the second study's runs")
     parser.add_argument("--first", type=Path, required=True, help="the first study's runs")

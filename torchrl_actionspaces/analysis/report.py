@@ -31,9 +31,9 @@ from torchrl_actionspaces.analysis.tables import (
     table_markdown,
 )
 from torchrl_actionspaces.cli import run_cli
-from torchrl_actionspaces.config import parse_list, parse_seeds
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.registry import ALGORITHMS
+from torchrl_actionspaces.training.config import parse_list, parse_seeds
 
 
 def analyze(

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from torchrl_actionspaces import compact, episodes
-from torchrl_actionspaces.config import read_yaml_file
 from torchrl_actionspaces.errors import MissingInputError
-from torchrl_actionspaces.measure import steps_to_criterion
+from torchrl_actionspaces.records import compact, episodes
+from torchrl_actionspaces.records.measure import steps_to_criterion
+from torchrl_actionspaces.training.config import read_yaml_file
 
 
 @dataclass

@@ -4,7 +4,7 @@ the controller's model is wrong from the start, beside the nominal runs.
 
     python -m torchrl_actionspaces.analysis.robustness STUDY --out DIR
 
-STUDY holds `evaluations/` (the JSONs `torchrl_actionspaces.robustness` writes, one per
+STUDY holds `evaluations/` (the JSONs `torchrl_actionspaces.study.zero_shot` writes, one per
 actor), `nominal/` and `mass_<scale>/` (run records). Writes, per task evaluated,
 `robustness_<task>.md` (action space x perturbation: the mean over seeds of
 r = score(perturbed) / score(nominal), each seed's mean score over its episodes, with a
@@ -31,9 +31,9 @@ from torchrl_actionspaces.analysis.results import find_runs  # noqa: E402
 from torchrl_actionspaces.analysis.tables import Cell, Table, make_table  # noqa: E402
 from torchrl_actionspaces.cli import run_cli  # noqa: E402
 from torchrl_actionspaces.errors import MissingInputError  # noqa: E402
-from torchrl_actionspaces.measure import bootstrap_interval  # noqa: E402
+from torchrl_actionspaces.records.measure import bootstrap_interval  # noqa: E402
 from torchrl_actionspaces.registry import CONTROLLERS, controller_label  # noqa: E402
-from torchrl_actionspaces.robustness import GRID  # noqa: E402
+from torchrl_actionspaces.study import ROBUSTNESS_GRID as GRID  # noqa: E402
 
 Relative = dict[tuple[str, str], tuple[float, float, float, int]]  # mean, low, high, seeds
 

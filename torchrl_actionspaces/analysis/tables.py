@@ -15,7 +15,7 @@ import numpy as np
 from torchrl_actionspaces import registry
 from torchrl_actionspaces.analysis.results import RunResult, shown
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.measure import BOOTSTRAP_RESAMPLES, bootstrap_interval
+from torchrl_actionspaces.records.measure import BOOTSTRAP_RESAMPLES, bootstrap_interval
 from torchrl_actionspaces.registry import ALGORITHMS, algorithm_label, controller_label, task_label
 
 

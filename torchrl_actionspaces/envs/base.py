@@ -32,10 +32,10 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from torchrl_actionspaces.envs.perturbations import DelayLine, check_perturbations, perturb_world
+from torchrl_actionspaces.envs.render import SceneRenderer
+from torchrl_actionspaces.envs.robot import NUM_JOINTS, TOOL_SITES, TORQUE_LIMIT_NM, scene_model
+from torchrl_actionspaces.envs.rotations import cross
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.render import SceneRenderer
-from torchrl_actionspaces.robot import NUM_JOINTS, TOOL_SITES, TORQUE_LIMIT_NM, scene_model
-from torchrl_actionspaces.rotations import cross
 
 SUBSTEP_DT_S = 0.01
 # MuJoCo's "Nan, Inf or huge value in QPOS/QVEL/QACC" (consecutive in mjtWarning), after
@@ -369,7 +369,7 @@ class ArmTaskEnv(EnvBase):
         """World `index` seen from `camera` (default: the task's camera, named after its
         scene), as uint8 RGB pixels (height, width, 3), once the world has been reset
         (InputError before). Needs offscreen OpenGL (EGL or OSMesa, see
-        `torchrl_actionspaces.render`); training does not."""
+        `torchrl_actionspaces.envs.render`); training does not."""
         if not 0 <= index < self.num_envs:
             raise InputError(f"index must be in [0, {self.num_envs}), got {index}")
         if not self._started[index]:  # MuJoCo's unset state: a black frame

@@ -26,17 +26,17 @@ from torchrl_actionspaces.algorithms.ppo import (
     ppo_agents_loss,
 )
 from torchrl_actionspaces.cli import run_cli
-from torchrl_actionspaces.config import (
+from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.training.config import (
     check_positive,
     config_seeds,
     recipe_config,
     recipe_help,
 )
-from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.make import make_collector, make_training_env
-from torchrl_actionspaces.portable import enter_portable
-from torchrl_actionspaces.runs import AgentRuns, EnvState, seed_everything, stable_mask
-from torchrl_actionspaces.video import TrainingVideo
+from torchrl_actionspaces.training.make import make_collector, make_training_env
+from torchrl_actionspaces.training.portable import enter_portable
+from torchrl_actionspaces.training.runs import AgentRuns, EnvState, seed_everything, stable_mask
+from torchrl_actionspaces.training.video import TrainingVideo
 
 LOSS_TERMS = ("loss_objective", "loss_entropy", "loss_critic")
 

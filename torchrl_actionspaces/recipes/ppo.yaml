@@ -4,7 +4,7 @@ task: hammer               # peg_insertion | hammer | pushing
 controller: impedance      # torque | joint_pd | inverse_dynamics | impedance | osc | variable_impedance
 seed: 0                    # one agent; seeds overrides it
 seeds: null                # e.g. 0-4 or 0,3,7: one agent per seed in this process
-profile: paper             # paper | released | reproduction (torchrl_actionspaces/profiles.py)
+profile: paper             # paper | released | reproduction (torchrl_actionspaces/training/profiles.py)
 released: ""               # differences switched to their released value, e.g. ppo_lr,hammer_episode
 paper: ""                  # differences switched to their paper value
 total_frames: 1000000      # environment (policy) steps per agent, summed over its envs
@@ -43,7 +43,7 @@ checkpoint_interval: 50000 # environment steps between checkpoints
 num_collectors: 0          # 0: collect in this process; k: k worker processes
 torch_threads: 1           # intra-op threads; small networks run fastest on one
 portable: false            # the same numbers on any x86-64 CPU with AVX2 (x1.01 CPU here)
-                           # (torchrl_actionspaces/portable.py, docs/reproducibility.md)
+                           # (torchrl_actionspaces/training/portable.py, docs/reproducibility.md)
 video_interval: 0          # environment steps between videos in videos/step<N>.mp4 (0: off)
 progress: true
 logger:

@@ -28,13 +28,18 @@ from torchrl_actionspaces.algorithms.td3 import (
     td3_update,
 )
 from torchrl_actionspaces.cli import run_cli
-from torchrl_actionspaces.config import check_positive, config_seeds, recipe_config, recipe_help
-from torchrl_actionspaces.defaults import default_reward_scale
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.make import make_training_env
-from torchrl_actionspaces.portable import enter_portable
-from torchrl_actionspaces.replay_loop import train_from_replay
-from torchrl_actionspaces.runs import AgentRuns, seed_everything
+from torchrl_actionspaces.registry import default_reward_scale
+from torchrl_actionspaces.training.config import (
+    check_positive,
+    config_seeds,
+    recipe_config,
+    recipe_help,
+)
+from torchrl_actionspaces.training.make import make_training_env
+from torchrl_actionspaces.training.portable import enter_portable
+from torchrl_actionspaces.training.replay_loop import train_from_replay
+from torchrl_actionspaces.training.runs import AgentRuns, seed_everything
 
 
 def main(argv: list[str]) -> list[dict] | int:

@@ -4,7 +4,7 @@ task: hammer               # peg_insertion | hammer | pushing
 controller: impedance      # torque | joint_pd | inverse_dynamics | impedance | osc | variable_impedance
 seed: 0                    # one agent; seeds overrides it
 seeds: null                # e.g. 0-4 or 0,3,7: one agent per seed in this process
-profile: paper             # paper | released | reproduction (torchrl_actionspaces/profiles.py)
+profile: paper             # paper | released | reproduction (torchrl_actionspaces/training/profiles.py)
 released: ""               # differences switched to their released value, e.g. sac_reward_scale,budget
 paper: ""                  # differences switched to their paper value
 total_frames: 250000       # environment (policy) steps
@@ -48,7 +48,7 @@ torch_threads: 1           # intra-op threads; small networks run fastest on one
 compile: true              # the gradient step as one torch.compile'd graph (its first
                            # call compiles: minutes cold, ~20 s cached); false: eager
 portable: false            # the same numbers on any x86-64 CPU with AVX2 (x1.17 CPU here)
-                           # (torchrl_actionspaces/portable.py, docs/reproducibility.md)
+                           # (torchrl_actionspaces/training/portable.py, docs/reproducibility.md)
 log_interval: 1000          # environment steps between loss logs
 video_interval: 0          # environment steps between videos in videos/step<N>.mp4 (0: off)
 progress: true

@@ -1,13 +1,17 @@
-"""The study layer: the comparison as a sweep of recipe runs, and its publication.
+"""The study layer: the comparison as a sweep of recipe runs, its publication, and the
+experiments beside it.
 
-- this module: the study's definition (its controllers, profile, SAC's passes; each
-  algorithm's budget per seed is its registry entry's `study_frames`);
+- this module: the studies' definitions (the first study's controllers, profile, SAC's
+  passes; each algorithm's budget per seed is its registry entry's `study_frames`; the
+  second study's cells; the robustness study's grid), which the analysis reads;
 - `plan`: one recipe process per cell and group of seeds, each seed's state;
 - `launchers`: local processes, or a Slurm job array through submitit;
 - `publish`: a finished seed's small files into the committed tree;
-- `sweep`: the command line, `python -m torchrl_actionspaces.sweep`.
+- `sweep`: the command line, `python -m torchrl_actionspaces.study.sweep`;
+- `exploration`: what an untrained policy does in each action space;
+- `zero_shot`: exported policies evaluated under the robustness grid.
 
-The library (envs, controllers, algorithms, recipes) imports nothing of it.
+The library (envs, controllers, algorithms, training, recipes) imports nothing of it.
 """
 
 from torchrl_actionspaces import registry
@@ -20,3 +24,30 @@ CONTROLLER_ORDER = registry.study_controllers()
 # with a seed short of the criterion on to 500k.
 STUDY_PROFILE = "released"
 STUDY_FIRST_PASS = {"sac": 150_000}
+# The second study's cells (docs/results/reproduction/commands.sh): algorithm, task ->
+# controllers; the paper reached the criterion in each but SAC pushing with torque.
+SECOND_STUDY = {
+    ("ppo", "pushing"): ("impedance", "inverse_dynamics", "joint_pd", "torque"),
+    ("sac", "peg_insertion"): ("inverse_dynamics", "joint_pd", "torque"),
+    ("sac", "hammer"): ("joint_pd",),
+    ("sac", "pushing"): ("impedance", "inverse_dynamics", "joint_pd", "torque"),
+}
+# The robustness study's perturbations (`zero_shot`): name -> (config section, key,
+# value); "observation_noise" values are fractions of the observation scale. Fixed
+# before any evaluation (the study's plan).
+ROBUSTNESS_GRID: dict[str, tuple[str, str, float] | None] = {
+    "nominal": None,
+    "model mass x0.8": ("controller_settings", "mass_scale", 0.8),
+    "model mass x0.9": ("controller_settings", "mass_scale", 0.9),
+    "model mass x1.1": ("controller_settings", "mass_scale", 1.1),
+    "model mass x1.25": ("controller_settings", "mass_scale", 1.25),
+    "payload 1 kg": ("env_settings", "payload_kg", 1.0),
+    "friction x0.5": ("env_settings", "friction_scale", 0.5),
+    "friction x2": ("env_settings", "friction_scale", 2.0),
+    "joint damping x2": ("env_settings", "damping_scale", 2.0),
+    "torque gain x0.9": ("env_settings", "torque_gain", 0.9),
+    "torque gain x1.1": ("env_settings", "torque_gain", 1.1),
+    "delay 1 substep": ("env_settings", "actuation_delay_substeps", 1),
+    "observation noise 1%": ("env_settings", "observation_noise", 0.01),
+    "observation noise 5%": ("env_settings", "observation_noise", 0.05),
+}

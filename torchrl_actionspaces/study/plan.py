@@ -24,10 +24,10 @@ from pathlib import Path
 from typing import Any
 
 from torchrl_actionspaces import registry
-from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.registry import ALGORITHMS
-from torchrl_actionspaces.runs import checkpoint_frame_counts, run_dir_holder
+from torchrl_actionspaces.training.config import load_config
+from torchrl_actionspaces.training.runs import checkpoint_frame_counts, run_dir_holder
 
 INTERRUPTED = (130, 143)  # a recipe's exit after SIGINT or SIGTERM: checkpointed
 FRESH = ("overwrite=true", "resume=false")  # a seed that starts afresh: from step 0

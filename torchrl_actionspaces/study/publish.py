@@ -8,8 +8,8 @@ import gzip
 import shutil
 from pathlib import Path
 
-from torchrl_actionspaces import episodes
-from torchrl_actionspaces.compact import compact_published
+from torchrl_actionspaces.records import episodes
+from torchrl_actionspaces.records.compact import compact_published
 from torchrl_actionspaces.study.plan import RunSpec, seed_state
 
 LOG_BIN_STEPS = 10_000  # a published CSV log keeps one row per this many steps

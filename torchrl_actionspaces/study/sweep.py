@@ -1,10 +1,11 @@
 """The comparison as a sweep: tasks x controllers x algorithms x seeds, one recipe process
 per cell training all of that cell's seeds side by side.
 
-    python -m torchrl_actionspaces.sweep --study --root runs/study          # the study
-    python -m torchrl_actionspaces.sweep --tasks hammer --algorithms ppo --seeds 0 \
+    python -m torchrl_actionspaces.study.sweep --study --root runs/study          # the study
+    python -m torchrl_actionspaces.study.sweep --tasks hammer --algorithms ppo --seeds 0 \
         --total-frames 300000 --jobs 4 --root runs/demo
-    python -m torchrl_actionspaces.sweep --study --launcher slurm --partition cpu --root runs/study
+    python -m torchrl_actionspaces.study.sweep --study --launcher slurm --partition cpu \
+        --root runs/study
 
 Seed k of a cell lives in ROOT/<algorithm>/<task>/<controller>/seed<k>; the cell's
 process is a plain recipe run (`torchrl_actionspaces/recipes/<algorithm>.py` with
@@ -35,7 +36,6 @@ from pathlib import Path
 
 from torchrl_actionspaces import registry
 from torchrl_actionspaces.cli import ArgumentParser, DefaultsHelpFormatter, run_cli
-from torchrl_actionspaces.config import load_config, parse_frames, parse_list, parse_seeds
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.registry import ALGORITHMS
 from torchrl_actionspaces.study import CONTROLLER_ORDER, STUDY_PROFILE
@@ -46,11 +46,12 @@ from torchrl_actionspaces.study.launchers import (
     slurm_executor,
 )
 from torchrl_actionspaces.study.plan import INTERRUPTED, pending, plan
+from torchrl_actionspaces.training.config import load_config, parse_frames, parse_list, parse_seeds
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = ArgumentParser(
-        prog="python -m torchrl_actionspaces.sweep",
+        prog="python -m torchrl_actionspaces.study.sweep",
         description=__doc__.split("\n\n")[0],
         formatter_class=DefaultsHelpFormatter,
     )

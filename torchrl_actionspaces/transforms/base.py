@@ -33,14 +33,14 @@ from torchrl.data import Bounded, Composite, TensorSpec
 from torchrl.envs import Compose, Transform, TransformedEnv
 
 from torchrl_actionspaces.envs.base import SUBSTEP_DT_S, ArmTaskEnv, check_finite, check_float
-from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.robot import (
+from torchrl_actionspaces.envs.robot import (
     NUM_JOINTS,
     TOOL_SITES,
     TORQUE_LIMIT_NM,
     robot_model,
     subtree_mass,
 )
+from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.transforms.kernels import discrete_inertia, inverse_dynamics_torque
 from torchrl_actionspaces.transforms.model import (
     KernelArrays,

@@ -28,7 +28,7 @@ import numba
 import numpy as np
 
 from torchrl_actionspaces.envs.base import clip_and_save
-from torchrl_actionspaces.robot import JOINT_LIMIT_RAD
+from torchrl_actionspaces.envs.robot import JOINT_LIMIT_RAD
 from torchrl_actionspaces.transforms.kernels import inverse_dynamics_torque
 from torchrl_actionspaces.transforms.model import KernelArrays, RobotState, read_quantities
 from torchrl_actionspaces.transforms.setpoints import (

@@ -18,8 +18,8 @@ import numba
 import numpy as np
 
 from torchrl_actionspaces.envs.base import clip_and_save
+from torchrl_actionspaces.envs.robot import JOINT_LIMIT_RAD, NUM_JOINTS
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.robot import JOINT_LIMIT_RAD, NUM_JOINTS
 from torchrl_actionspaces.transforms.model import (
     NO_ROWS,
     KernelArrays,

@@ -9,9 +9,9 @@ from collections.abc import Callable
 import numpy as np
 
 from torchrl_actionspaces.envs.base import ArmTaskEnv
+from torchrl_actionspaces.envs.robot import NUM_JOINTS
+from torchrl_actionspaces.envs.rotations import rotvec_to_mat
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.robot import NUM_JOINTS
-from torchrl_actionspaces.rotations import rotvec_to_mat
 from torchrl_actionspaces.transforms.base import ControllerTransform
 from torchrl_actionspaces.transforms.model import RobotState
 

@@ -14,7 +14,7 @@ set -euo pipefail
 ROOT=${ROOT:-runs/ablation}
 PUBLISH=${PUBLISH:-docs/results/ablation/runs}
 PY=${PY:-python}
-sweep() { nice -n 5 "$PY" -m torchrl_actionspaces.sweep --jobs 1 --seeds 0,1 "$@" stop_at_criterion=true logger.backend=csv; }
+sweep() { nice -n 5 "$PY" -m torchrl_actionspaces.study.sweep --jobs 1 --seeds 0,1 "$@" stop_at_criterion=true logger.backend=csv; }
 row() { sweep --root "$ROOT/$1" --publish "$PUBLISH/$1" "${@:2}"; }
 
 # PPO, hammering, 1M steps: the four controllers

@@ -20,7 +20,7 @@ ROOT=${ROOT:-runs/learners}
 PUBLISH=${PUBLISH:-docs/results/learners}
 PY=${PY:-python}
 sweep() {
-    nice -n 5 "$PY" -m torchrl_actionspaces.sweep --compact --jobs 1 "$@" \
+    nice -n 5 "$PY" -m torchrl_actionspaces.study.sweep --compact --jobs 1 "$@" \
         profile=reproduction stop_at_criterion=true exit_on_agent_stop=true logger.backend=csv
 }
 pilot() {

@@ -55,7 +55,7 @@ set -euo pipefail
 ROOT=${ROOT:-runs/pushing}
 PUBLISH=${PUBLISH:-docs/results/pushing/runs}
 PY=${PY:-python}
-sweep() { nice -n 5 "$PY" -m torchrl_actionspaces.sweep --jobs 1 --seeds 0,1 "$@" stop_at_criterion=true logger.backend=csv; }
+sweep() { nice -n 5 "$PY" -m torchrl_actionspaces.study.sweep --jobs 1 --seeds 0,1 "$@" stop_at_criterion=true logger.backend=csv; }
 row() { sweep --root "$ROOT/$1" --publish "$PUBLISH/$1" --tasks pushing --algorithms ppo \
     --controllers impedance,inverse_dynamics --total-frames 1000000 profile=released "${@:2}"; }
 

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The second study: profile=reproduction on every cell whose settings differ from the
-# first study's profile=released (torchrl_actionspaces/profiles.py, CORRECTIONS):
+# first study's profile=released (torchrl_actionspaces/training/profiles.py, CORRECTIONS):
 # the 8 pushing cells (the paper's observation, and the pushing rows of the diagnosis),
 # SAC hammering with joint PD (its bound), SAC peg insertion with inverse dynamics and
 # torque (their bounds) and with joint PD (its budget). Five seeds per cell in one
@@ -20,7 +20,7 @@ ROOT=${ROOT:-runs/reproduction}
 PUBLISH=${PUBLISH:-docs/results/reproduction}
 PY=${PY:-python}
 sweep() {
-    nice -n 5 "$PY" -m torchrl_actionspaces.sweep --study --root "$ROOT" --publish "$PUBLISH" \
+    nice -n 5 "$PY" -m torchrl_actionspaces.study.sweep --study --root "$ROOT" --publish "$PUBLISH" \
         --compact --jobs 1 --seeds 0-4 "$@" profile=reproduction logger.backend=csv
 }
 case "${1:-all}" in

@@ -28,10 +28,10 @@ PUBLISH=${PUBLISH:-docs/results/reproduction/sac_peg_fall}
 PY=${PY:-python}
 case "${1:-}" in
     measure)
-        nice -n 10 "$PY" -m torchrl_actionspaces.analysis.sac_checkpoints "$RUN" "$ARCHIVE" \
+        nice -n 10 "$PY" -m torchrl_actionspaces.tools.sac_checkpoints "$RUN" "$ARCHIVE" \
             --out "$PUBLISH" ;;
     sac_peg_bootstrap)
-        nice -n 5 "$PY" -m torchrl_actionspaces.sweep --root "$ROOT/sac_peg_bootstrap" \
+        nice -n 5 "$PY" -m torchrl_actionspaces.study.sweep --root "$ROOT/sac_peg_bootstrap" \
             --publish "$PUBLISH/sac_peg_bootstrap" --compact --jobs 1 --seeds 0-4 \
             --algorithms sac --tasks peg_insertion --controllers joint_pd \
             --total-frames sac=2000000 profile=reproduction timeout_terminal=false \

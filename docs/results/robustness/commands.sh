@@ -2,7 +2,7 @@
 # The robustness study: do the model-based action spaces keep their lead when the model
 # is wrong? PPO on hammering and peg insertion with six action spaces (profile=released,
 # 1M steps, stop at the criterion), their actors exported, every actor evaluated on the
-# zero-shot grid (torchrl_actionspaces/robustness.py, GRID), and the model-based action
+# zero-shot grid (torchrl_actionspaces/study/zero_shot.py, GRID), and the model-based action
 # spaces trained with the controller's masses x0.8 and x1.25.
 #
 #   ROOT=/work/runs/robustness bash docs/results/robustness/commands.sh [nominal|grid|mismatch]
@@ -17,7 +17,7 @@ TASKS=hammer,peg_insertion
 ALL=impedance,inverse_dynamics,joint_pd,torque,osc,variable_impedance
 MODEL_BASED=impedance,inverse_dynamics,osc,variable_impedance
 sweep() {
-    nice -n 5 "$PY" -m torchrl_actionspaces.sweep --study --compact --jobs 1 \
+    nice -n 5 "$PY" -m torchrl_actionspaces.study.sweep --study --compact --jobs 1 \
         --algorithms ppo --tasks "$TASKS" --total-frames ppo=1000000 "$@" \
         profile=released logger.backend=csv
 }
@@ -25,10 +25,10 @@ case "${1:-all}" in
     nominal|all)
         sweep --root "$ROOT/nominal" --publish "$HERE/nominal" --controllers "$ALL" --seeds 0-4
         for cell in "$ROOT"/nominal/ppo/*/*; do  # each seed's final actor, a few tens of KB
-            "$PY" -m torchrl_actionspaces.export "$cell" "$HERE/actors"
+            "$PY" -m torchrl_actionspaces.tools.export "$cell" "$HERE/actors"
         done ;;&
     grid|all)
-        nice -n 5 "$PY" -m torchrl_actionspaces.robustness "$HERE/actors" \
+        nice -n 5 "$PY" -m torchrl_actionspaces.study.zero_shot "$HERE/actors" \
             --out "$HERE/evaluations" --episodes 100 ;;&
     mismatch|all)
         for scale in 0.8 1.25; do

@@ -8,7 +8,7 @@ fills an int key (`total_frames=1e6`). Sections whose default is an empty mappin
 (`controller_settings`, `env_settings`) accept any key, checked later by `make_env`.
 
 A config with a `profile` key (the recipes') is resolved for its task x controller x
-algorithm cell (`torchrl_actionspaces.profiles`): yaml defaults < the profile's values
+algorithm cell (`torchrl_actionspaces.training.profiles`): yaml defaults < the profile's values
 < explicit overrides. A recipe's `output_dir` left null is the cell's own directory
 (`recipe_config`, `default_output_dir`).
 """
@@ -23,8 +23,8 @@ from typing import Any
 import yaml
 
 from torchrl_actionspaces.errors import CorruptFileError, InputError, MissingInputError
-from torchrl_actionspaces.profiles import check_profile, profile_overrides
 from torchrl_actionspaces.registry import ALGORITHMS
+from torchrl_actionspaces.training.profiles import check_profile, profile_overrides
 
 Config = dict[str, Any]
 FREE_SECTIONS = ("controller_settings", "env_settings")

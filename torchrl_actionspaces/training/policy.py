@@ -27,10 +27,10 @@ from torchrl.envs import Transform, TransformedEnv
 
 from torchrl_actionspaces import registry
 from torchrl_actionspaces.algorithms.ensemble import agent_slice, stack_agents
-from torchrl_actionspaces.config import read_yaml_file
 from torchrl_actionspaces.errors import InputError, MissingInputError
-from torchrl_actionspaces.make import make_training_env
-from torchrl_actionspaces.runs import CorruptCheckpointError, load_checkpoint
+from torchrl_actionspaces.training.config import read_yaml_file
+from torchrl_actionspaces.training.make import make_training_env
+from torchrl_actionspaces.training.runs import CorruptCheckpointError, load_checkpoint
 
 
 def single_agent(algorithm: str, env: TransformedEnv, cfg: dict[str, Any]) -> nn.Module:

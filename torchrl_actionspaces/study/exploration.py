@@ -1,6 +1,6 @@
 """What an untrained policy does in each action space: the exploration a run starts from.
 
-    python -m torchrl_actionspaces.exploration [--tasks hammer] [--controllers ...]
+    python -m torchrl_actionspaces.study.exploration [--tasks hammer] [--controllers ...]
         [--profiles paper,released] [--released ROWS] [--algorithms ppo,sac]
         [--bound-scales 1] [--episodes 64] [--seed 0] [--out DIR]
 
@@ -48,22 +48,23 @@ from torchrl.envs.utils import step_mdp
 
 from torchrl_actionspaces import registry
 from torchrl_actionspaces.cli import run_cli
-from torchrl_actionspaces.config import load_config, parse_list
-from torchrl_actionspaces.defaults import controller_defaults, default_reward_scale
+from torchrl_actionspaces.envs.robot import TOOL_SITES
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.make import make_training_env
-from torchrl_actionspaces.policy import Policy, single_agent
-from torchrl_actionspaces.profiles import DIFFERENCES, PROFILES
 from torchrl_actionspaces.registry import (
     ALGORITHMS,
     CONTROLLERS,
     TASKS,
     algorithm_label,
+    controller_defaults,
     controller_label,
+    default_reward_scale,
     task_label,
 )
-from torchrl_actionspaces.robot import TOOL_SITES
-from torchrl_actionspaces.runs import seed_everything
+from torchrl_actionspaces.training.config import load_config, parse_list
+from torchrl_actionspaces.training.make import make_training_env
+from torchrl_actionspaces.training.policy import Policy, single_agent
+from torchrl_actionspaces.training.profiles import DIFFERENCES, PROFILES
+from torchrl_actionspaces.training.runs import seed_everything
 
 
 @dataclass
@@ -225,7 +226,7 @@ def markdown(rows: Sequence[Exploration]) -> str:
     """One table per algorithm x task: a row per controller and profile."""
     lines = [
         "What each cell's untrained agent (seed 0) does: `python -m "
-        "torchrl_actionspaces.exploration` (see its docstring for each column).",
+        "torchrl_actionspaces.study.exploration` (see its docstring for each column).",
     ]
     groups: dict[tuple[str, str], list[Exploration]] = {}
     for row in rows:

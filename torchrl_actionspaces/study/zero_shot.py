@@ -1,9 +1,9 @@
 """Zero-shot robustness: exported policies evaluated with the world or the controller's
 model wrong, on a grid fixed before any evaluation.
 
-    python -m torchrl_actionspaces.robustness ACTORS_DIR --out OUT_DIR [--episodes 100]
+    python -m torchrl_actionspaces.study.zero_shot ACTORS_DIR --out OUT_DIR [--episodes 100]
 
-Reads every exported actor (`torchrl_actionspaces.export`: <name>.json and .pt) under
+Reads every exported actor (`torchrl_actionspaces.tools.export`: <name>.json and .pt) under
 ACTORS_DIR and evaluates it `--episodes` episodes with its mean action (evaluation seed
 0, the same start states in every column) in its own task and controller under each
 perturbation of `GRID`; writes OUT_DIR/<name>.json (mean score and the episodes' scores
@@ -31,27 +31,10 @@ from tqdm import tqdm
 
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.errors import InputError, MissingInputError
-from torchrl_actionspaces.evaluate import evaluate_policy
-from torchrl_actionspaces.export import Actor, load_actor, loaded_actor
+from torchrl_actionspaces.study import ROBUSTNESS_GRID as GRID
+from torchrl_actionspaces.training.actors import Actor, load_actor, loaded_actor
+from torchrl_actionspaces.training.evaluation import evaluate_policy
 
-# name -> (config section, key, value); "observation_noise" values are fractions of the
-# observation scale. Fixed before any evaluation (the robustness study's plan).
-GRID: dict[str, tuple[str, str, float] | None] = {
-    "nominal": None,
-    "model mass x0.8": ("controller_settings", "mass_scale", 0.8),
-    "model mass x0.9": ("controller_settings", "mass_scale", 0.9),
-    "model mass x1.1": ("controller_settings", "mass_scale", 1.1),
-    "model mass x1.25": ("controller_settings", "mass_scale", 1.25),
-    "payload 1 kg": ("env_settings", "payload_kg", 1.0),
-    "friction x0.5": ("env_settings", "friction_scale", 0.5),
-    "friction x2": ("env_settings", "friction_scale", 2.0),
-    "joint damping x2": ("env_settings", "damping_scale", 2.0),
-    "torque gain x0.9": ("env_settings", "torque_gain", 0.9),
-    "torque gain x1.1": ("env_settings", "torque_gain", 1.1),
-    "delay 1 substep": ("env_settings", "actuation_delay_substeps", 1),
-    "observation noise 1%": ("env_settings", "observation_noise", 0.01),
-    "observation noise 5%": ("env_settings", "observation_noise", 0.05),
-}
 SCALE_FILE = "observation_scale.json"
 
 
@@ -227,7 +210,7 @@ def find_actors(root: Path) -> list[Path]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m torchrl_actionspaces.robustness", description=__doc__.split("\n\n")[0]
+        prog="python -m torchrl_actionspaces.study.zero_shot", description=__doc__.split("\n\n")[0]
     )
     parser.add_argument("actors", type=Path, help="a folder of exported actors")
     parser.add_argument("--out", type=Path, required=True, help="where the evaluations go")

@@ -17,15 +17,12 @@ regenerate a table.
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
 import numpy as np
 
-from torchrl_actionspaces import episodes
-from torchrl_actionspaces.cli import run_cli
-from torchrl_actionspaces.errors import MissingInputError
+from torchrl_actionspaces.records import episodes
 
 CURVE = "curve.csv"
 CURVE_BIN_STEPS = 10_000
@@ -118,23 +115,3 @@ def compact_published(seed_dir: Path) -> None:
         if not any(folder.parent.iterdir()):
             folder.parent.rmdir()
 
-
-def main(argv: list[str] | None = None) -> int:
-    """`python -m torchrl_actionspaces.compact DIR ...`: every published seed directory
-    (one holding summary.json) under each DIR becomes its compact record."""
-    parser = argparse.ArgumentParser(
-        prog="python -m torchrl_actionspaces.compact", description=main.__doc__.splitlines()[0]
-    )
-    parser.add_argument("dirs", nargs="+", type=Path, metavar="DIR")
-    args = parser.parse_args(argv)
-    for root in args.dirs:
-        if not root.is_dir():
-            raise MissingInputError(f"{root} is not a directory")
-        for summary in sorted(root.rglob("summary.json")):
-            compact_published(summary.parent)
-            print(f"compact: {summary.parent}")
-    return 0
-
-
-if __name__ == "__main__":
-    run_cli(main, prog="python -m torchrl_actionspaces.compact")

@@ -1,7 +1,7 @@
 """What a SAC peg-insertion run's checkpoints hold: its policy, critic and replay buffer
 at each checkpoint, beside the run's rolling score.
 
-    python -m torchrl_actionspaces.analysis.sac_checkpoints RUN_DIR ARCHIVE_DIR --out DIR \
+    python -m torchrl_actionspaces.tools.sac_checkpoints RUN_DIR ARCHIVE_DIR --out DIR \
         [--episodes 50] [--eval-seed 10000]
 
 RUN_DIR is one seed's run directory (config.yaml, episodes.csv) of a one-world run
@@ -58,11 +58,11 @@ from torchrl_actionspaces.algorithms.sac import SACAgents, squashed_sample
 from torchrl_actionspaces.analysis.results import load_run
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.envs.peg_insertion import INWARD, SUCCESS_DISTANCE_M
+from torchrl_actionspaces.envs.robot import NUM_JOINTS
 from torchrl_actionspaces.errors import InputError, MissingInputError
-from torchrl_actionspaces.evaluate import MAX_WORLDS, evaluation_env
-from torchrl_actionspaces.policy import Policy, single_agent
-from torchrl_actionspaces.robot import NUM_JOINTS
-from torchrl_actionspaces.runs import load_checkpoint
+from torchrl_actionspaces.training.evaluation import MAX_WORLDS, evaluation_env
+from torchrl_actionspaces.training.policy import Policy, single_agent
+from torchrl_actionspaces.training.runs import load_checkpoint
 
 # where hole_base - peg_tip sits in the observation, by its size (with and without joints)
 TIP_TO_HOLE_BASE = {29: slice(14, 17), 15: slice(0, 3)}
@@ -553,7 +553,7 @@ def plot(rows: list[CheckpointRow], run_dir: Path, out: Path) -> list[Path]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m torchrl_actionspaces.analysis.sac_checkpoints",
+        prog="python -m torchrl_actionspaces.tools.sac_checkpoints",
         description=__doc__.split("\n\n")[0],
     )
     parser.add_argument("run_dir", type=Path, help="the seed's run directory")

@@ -1,6 +1,6 @@
 """Rewrite old checkpoints (numpy arrays, TensorDicts) as tensors and plain data, in place.
 
-    python -m torchrl_actionspaces.convert_checkpoints PATH [PATH ...]
+    python -m torchrl_actionspaces.tools.convert_checkpoints PATH [PATH ...]
 
 Each PATH is a checkpoint file or a directory, whose `checkpoints/ckpt_*.pt` files at any
 depth are converted (a run, a seed directory, a sweep's root). Such a checkpoint held
@@ -28,7 +28,7 @@ from tensordict._reductions import _make_td
 
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.errors import InputError, MissingInputError
-from torchrl_actionspaces.runs import (
+from torchrl_actionspaces.training.runs import (
     UnsafeCheckpointError,
     load_checkpoint,
     refusal,
@@ -104,7 +104,7 @@ def convert(path: Path) -> bool:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m torchrl_actionspaces.convert_checkpoints",
+        prog="python -m torchrl_actionspaces.tools.convert_checkpoints",
         description=__doc__.split("\n\n")[0],
     )
     parser.add_argument("paths", nargs="+", type=Path, help="checkpoint files or directories")

@@ -1,9 +1,7 @@
 """A trained actor to publish: its weights as tensors and its architecture as data.
 
-    python -m torchrl_actionspaces.export RUN_DIR OUT_DIR
-
-For each agent of RUN_DIR (`policy.load_policies`: the run, or each `seed<k>/` under it)
-writes OUT_DIR/<algorithm>_<task>_<controller>_seed<k>.pt, the actor's weights (a dict
+`export_actor` writes an agent (`policy.LoadedPolicy`) as
+OUT_DIR/<algorithm>_<task>_<controller>_seed<k>.pt, the actor's weights (a dict
 of tensors: read with `torch.load(weights_only=True)`, nothing in it runs), and .json
 beside it, which describes the actor in data:
 
@@ -24,13 +22,12 @@ beside it, which describes the actor in data:
     weights       the .pt file's name
 
 `load_actor(json_path)` rebuilds it as an `Actor`, which acts as `policy.Policy` does;
-`python -m torchrl_actionspaces.evaluate OUT_DIR/<name>.json` evaluates it in its env.
+`python -m torchrl_actionspaces.tools.evaluate OUT_DIR/<name>.json` evaluates it in its env.
 Runs trained with obs_norm are not exported (their normalisation is not described).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import pickle
 from collections.abc import Callable
@@ -41,10 +38,9 @@ import torch
 from torch import Tensor, nn
 
 from torchrl_actionspaces.algorithms.sac import squashed_sample
-from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.errors import InputError, MissingInputError
-from torchrl_actionspaces.policy import LoadedPolicy, load_policies
-from torchrl_actionspaces.runs import refusal
+from torchrl_actionspaces.training.policy import LoadedPolicy
+from torchrl_actionspaces.training.runs import refusal
 
 FORMAT = "torchrl_actionspaces-actor-1"
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
@@ -121,11 +117,6 @@ def export_actor(agent: LoadedPolicy, out_dir: Path) -> Path:
     return path
 
 
-def export_actors(run_dir: str | Path, out_dir: str | Path) -> list[Path]:
-    """`export_actor` for every agent of `run_dir`; the JSON paths, by seed."""
-    return [export_actor(agent, Path(out_dir)) for agent in load_policies(run_dir)]
-
-
 def load_actor(path: str | Path) -> Actor:
     """The actor an `export_actor` JSON describes, with its weights (read as tensors only)."""
     path = Path(path)
@@ -168,18 +159,3 @@ def loaded_actor(
         path,
     )
 
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m torchrl_actionspaces.export", description=__doc__.split("\n\n")[0]
-    )
-    parser.add_argument("run_dir", type=Path, help="a run directory, or one holding seed<k>/")
-    parser.add_argument("out_dir", type=Path, help="where the .pt and .json files go")
-    args = parser.parse_args(argv)
-    for path in export_actors(args.run_dir, args.out_dir):
-        print(f"wrote {path} and {path.with_suffix('.pt').name}")
-    return 0
-
-
-if __name__ == "__main__":
-    run_cli(main)

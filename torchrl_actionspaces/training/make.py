@@ -11,8 +11,8 @@ from torchrl.envs import RewardSum, TransformedEnv, VecNormV2
 from torchrl.weight_update import SharedMemWeightSyncScheme
 
 from torchrl_actionspaces import registry
-from torchrl_actionspaces.defaults import controller_defaults
 from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.registry import controller_defaults
 
 
 def _keywords(cls: type) -> set[str]:
@@ -43,7 +43,7 @@ def make_env(
 
     `algorithm` (a registered algorithm's name; default the first, PPO) selects the
     controller's defaults for its action family (the action bound, and for a squashed
-    policy with inverse dynamics scale and Kp: `defaults.controller_defaults`) beneath
+    policy with inverse dynamics scale and Kp: `registry.controller_defaults`) beneath
     `settings`. `settings` go to the task env or the controller, whichever takes
     the name (for example `hole_clearance_m=0.007`, `physics_steps_per_substep=5`,
     `bound=1.0`, `mass_scale=1.1`). Unknown names, and settings a controller cannot take,
@@ -78,7 +78,7 @@ def make_env(
 
 def make_training_env(cfg: dict, algorithm: str, seeds: list[int] | None = None) -> TransformedEnv:
     """The env a recipe trains on: `make_env` with the algorithm's controller defaults
-    (`defaults.controller_defaults`) under `cfg["controller_settings"]`, plus the episode
+    (`registry.controller_defaults`) under `cfg["controller_settings"]`, plus the episode
     return (`RewardSum`) and, if `cfg["obs_norm"]`, running observation normalisation. With
     several `seeds` (default: [cfg["seed"]]) it is one env of len(seeds) blocks of
     `cfg["num_envs"]` worlds, block k (agent k's) seeded seeds[k]."""

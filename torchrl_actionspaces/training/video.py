@@ -17,9 +17,9 @@ from typing import Any
 from torchrl.envs import TransformedEnv
 
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.evaluate import evaluation_env, run_episodes, write_video
-from torchrl_actionspaces.policy import Policy
-from torchrl_actionspaces.runs import AgentRuns, rng_state, set_rng_state
+from torchrl_actionspaces.training.evaluation import evaluation_env, run_episodes, write_video
+from torchrl_actionspaces.training.policy import Policy
+from torchrl_actionspaces.training.runs import AgentRuns, rng_state, set_rng_state
 
 VIDEO_WIDTH, VIDEO_HEIGHT = 320, 240
 

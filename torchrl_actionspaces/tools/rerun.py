@@ -1,7 +1,7 @@
 """Rerun a committed cell of a study in the study's own environment, and compare.
 
-    python -m torchrl_actionspaces.rerun sac peg_insertion impedance --frames 5000
-    python -m torchrl_actionspaces.rerun ppo hammer torque --study docs/results/study \
+    python -m torchrl_actionspaces.tools.rerun sac peg_insertion impedance --frames 5000
+    python -m torchrl_actionspaces.tools.rerun ppo hammer torque --study docs/results/study \
         --root runs/rerun --seeds 0-4 --frames 20000
 
 One command: builds the environment the study's `requirements.lock` pins in a fresh
@@ -17,7 +17,7 @@ the rerun's last step: how many agree bit for bit before the first that does not
 (`comparison.json` beside the seeds). The venv (`ROOT/venv-<lock hash>`) and the
 worktree (`ROOT/src-<commit>`) are kept and reused by later reruns. The environment
 passes through to the runs, so a library's code path can be forced from the command
-line (`OPENBLAS_CORETYPE=Haswell python -m torchrl_actionspaces.rerun ...`).
+line (`OPENBLAS_CORETYPE=Haswell python -m torchrl_actionspaces.tools.rerun ...`).
 
 A rerun reproduces the committed episodes only where every library takes the code path
 it took for the study (docs/reproducibility.md): elsewhere it is a new draw of the same
@@ -38,9 +38,9 @@ from pathlib import Path
 import numpy as np
 
 from torchrl_actionspaces.cli import run_cli
-from torchrl_actionspaces.config import parse_seeds
-from torchrl_actionspaces.episodes import read_episodes
 from torchrl_actionspaces.errors import InputError, MissingInputError
+from torchrl_actionspaces.records.episodes import read_episodes
+from torchrl_actionspaces.training.config import parse_seeds
 
 LOCK = "requirements.lock"
 REPO = Path(__file__).resolve().parents[1]
@@ -192,9 +192,17 @@ def compare_episodes(
     return result
 
 
+def sweep_module(source: Path) -> str:
+    """The sweep's module in the source tree `source` of a commit: the package root's
+    `sweep` where that commit has one, else `study.sweep`."""
+    if (source / "torchrl_actionspaces" / "sweep.py").is_file():
+        return "torchrl_actionspaces.sweep"
+    return "torchrl_actionspaces.study.sweep"
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m torchrl_actionspaces.rerun", description=__doc__.split("\n")[0]
+        prog="python -m torchrl_actionspaces.tools.rerun", description=__doc__.split("\n")[0]
     )
     parser.add_argument("algorithm")
     parser.add_argument("task")
@@ -221,7 +229,7 @@ def main(argv: list[str]) -> int:
     print(f"{cell}: seeds {seeds} at {commit[:12]} with {' '.join(settings)} into {runs}")
     subprocess.run(
         [
-            str(python), "-m", "torchrl_actionspaces.sweep", "--root", str(runs),
+            str(python), "-m", sweep_module(source), "--root", str(runs),
             "--algorithms", args.algorithm, "--tasks", args.task,
             "--controllers", args.controller, "--seeds", ",".join(map(str, seeds)),
             "--total-frames", str(args.frames), "--jobs", "1", *settings,
@@ -240,4 +248,4 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    run_cli(main, prog="python -m torchrl_actionspaces.rerun")
+    run_cli(main, prog="python -m torchrl_actionspaces.tools.rerun")

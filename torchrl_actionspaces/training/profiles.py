@@ -49,8 +49,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from torchrl_actionspaces import registry
+from torchrl_actionspaces.envs.robot import JOINT_LIMIT_RAD
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.robot import JOINT_LIMIT_RAD
 
 PROFILES = ("paper", "released", "reproduction")
 Overrides = dict[str, Any]
@@ -500,7 +500,7 @@ def profile_markdown(
 
 
 def main(argv: list[str]) -> int:
-    """`python -m torchrl_actionspaces.profiles released`: what the profile sets in every
+    """`python -m torchrl_actionspaces.training.profiles released`: what the profile sets in every
     cell of the study (the paper's tasks and controllers)."""
     if len(argv) != 1:
         raise InputError(f"give one profile ({', '.join(PROFILES)})")
@@ -513,4 +513,4 @@ def main(argv: list[str]) -> int:
 if __name__ == "__main__":
     from torchrl_actionspaces.cli import run_cli
 
-    run_cli(main, prog="python -m torchrl_actionspaces.profiles")
+    run_cli(main, prog="python -m torchrl_actionspaces.training.profiles")

@@ -47,16 +47,16 @@ from torchrl.envs import TransformedEnv
 from tqdm import tqdm
 
 from torchrl_actionspaces.algorithms.ensemble import PerAgent, agent_slice, stack_agents
-from torchrl_actionspaces.config import check_positive, default_output_dir
-from torchrl_actionspaces.episodes import NAMES
 from torchrl_actionspaces.errors import (
     CorruptFileError,
     InputError,
     MissingInputError,
     optional_module,
 )
-from torchrl_actionspaces.measure import EpisodeTracker
-from torchrl_actionspaces.portable import portable_in_force
+from torchrl_actionspaces.records.episodes import NAMES
+from torchrl_actionspaces.records.measure import EpisodeTracker
+from torchrl_actionspaces.training.config import check_positive, default_output_dir
+from torchrl_actionspaces.training.portable import portable_in_force
 
 LOGGER_BACKENDS = ("csv", "wandb", "none")
 KEEP_CHECKPOINTS = 2
@@ -212,7 +212,7 @@ def refusal(error: pickle.UnpicklingError) -> str:
     return found.split(" was not an allowed")[0].split("\n")[0].strip() or "an object"
 
 
-CONVERT_COMMAND = "python -m torchrl_actionspaces.convert_checkpoints"
+CONVERT_COMMAND = "python -m torchrl_actionspaces.tools.convert_checkpoints"
 
 
 class UnsafeCheckpointError(InputError):

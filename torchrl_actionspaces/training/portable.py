@@ -80,7 +80,7 @@ def enter_portable(requested: bool, argv: list[str]) -> None:
             raise InputError(
                 "portable=true needs its settings in the environment when Python starts: "
                 "run the recipe as a script, or start this process with "
-                "torchrl_actionspaces.portable.portable_env()"
+                "torchrl_actionspaces.training.portable.portable_env()"
             )
         sys.stdout.flush()
         sys.stderr.flush()

@@ -21,9 +21,9 @@ from torchrl.envs import TransformedEnv
 
 from torchrl_actionspaces.algorithms.ensemble import AgentGenerators
 from torchrl_actionspaces.algorithms.offpolicy import AgentReplayBuffer, AgentsPolicy
-from torchrl_actionspaces.make import make_collector
-from torchrl_actionspaces.runs import AgentRuns, EnvState, stable_mask
-from torchrl_actionspaces.video import TrainingVideo
+from torchrl_actionspaces.training.make import make_collector
+from torchrl_actionspaces.training.runs import AgentRuns, EnvState, stable_mask
+from torchrl_actionspaces.training.video import TrainingVideo
 
 Update = Callable[[dict[str, Tensor], Tensor], dict[str, Tensor]]
 
