@@ -30,7 +30,7 @@ from mujoco import rollout
 from tensordict import TensorDict
 
 from torchrl_actionspaces import CONTROLLERS, TASKS, make_env
-from torchrl_actionspaces.envs.robot import NUM_JOINTS
+from torchrl_actionspaces.robot.arm import NUM_JOINTS
 
 SUBSTEPS = 10
 # one recorded episode: the worlds' start data and the torques of each substep (T, N, 7)

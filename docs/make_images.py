@@ -27,8 +27,8 @@ from PIL import Image, ImageDraw
 from torchrl_actionspaces import TASKS, make_env
 from torchrl_actionspaces.registry import ALGORITHMS, controller_label, task_label
 from torchrl_actionspaces.study import CONTROLLER_ORDER
-from torchrl_actionspaces.training.evaluation import evaluate_policy, write_gif, write_video
-from torchrl_actionspaces.training.policy import load_policies
+from torchrl_actionspaces.training.evaluation import write_gif, write_video
+from torchrl_actionspaces.training.trained import evaluate_policy, load_policies
 
 IMAGES = Path(__file__).parent / "images"
 VIDEOS = Path(__file__).parent / "results" / "study" / "videos"

@@ -25,8 +25,9 @@ import torch
 
 from torchrl_actionspaces.registry import controller_label
 from torchrl_actionspaces.study import CONTROLLER_ORDER
-from torchrl_actionspaces.training.evaluation import evaluation_env, run_episodes
-from torchrl_actionspaces.training.policy import LoadedPolicy, load_policies
+from torchrl_actionspaces.training.evaluation import run_episodes
+from torchrl_actionspaces.training.make import evaluation_env
+from torchrl_actionspaces.training.trained import LoadedPolicy, load_policies
 
 RESULTS = Path(__file__).parent / "results"
 SAMPLED = 32

@@ -7,7 +7,7 @@ import itertools
 import mujoco
 import numpy as np
 
-from torchrl_actionspaces.envs.robot import robot_model
+from torchrl_actionspaces.robot.arm import robot_model
 from torchrl_actionspaces.transforms import ControllerTransform
 
 SAC_BOUND = np.array([1.67] * 3 + [0.6] * 3)  # the task-space controllers' SAC bound

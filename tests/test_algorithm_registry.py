@@ -19,9 +19,8 @@ from torchrl_actionspaces.study import sweep
 from torchrl_actionspaces.tools.export import export_actors
 from torchrl_actionspaces.training.actors import load_actor
 from torchrl_actionspaces.training.config import load_config
-from torchrl_actionspaces.training.evaluation import evaluate_policy
 from torchrl_actionspaces.training.make import make_env
-from torchrl_actionspaces.training.policy import load_policies
+from torchrl_actionspaces.training.trained import evaluate_policy, load_policies
 
 
 def _toy_act(agents, obs, deterministic):
@@ -145,12 +144,13 @@ def test_the_registry_refuses_an_incomplete_algorithm(tmp_path):
 
 def test_no_library_module_names_an_algorithm():
     """Outside the registry, the recipes and the profiles (the released experiment's
-    record of its PPO and SAC settings), no library module names an algorithm in code."""
+    record of its PPO and SAC settings), no library module or tool but the SAC
+    checkpoints' diagnosis names an algorithm in code."""
     import ast
     from pathlib import Path
 
     package = Path(registry.__file__).parent
-    allowed = {"registry.py", "profiles.py"}
+    allowed = {"registry.py", "profiles.py", "sac_checkpoints.py"}
     names = set(registry.ALGORITHMS)
     found = []
     for path in package.rglob("*.py"):

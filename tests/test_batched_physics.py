@@ -5,8 +5,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from torchrl_actionspaces.envs.robot import TOOL_SITES
 from torchrl_actionspaces.registry import TASKS
+from torchrl_actionspaces.robot.arm import TOOL_SITES
 
 
 @pytest.mark.parametrize("task", sorted(TASKS))

@@ -17,9 +17,9 @@ from plant import FreeSpacePlant, drive
 
 import torchrl_actionspaces
 from torchrl_actionspaces import make_env
-from torchrl_actionspaces.envs.robot import NUM_JOINTS
-from torchrl_actionspaces.envs.rotations import mat_to_rotvec
 from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.robot.arm import NUM_JOINTS
+from torchrl_actionspaces.robot.rotations import mat_to_rotvec
 from torchrl_actionspaces.training.config import load_config
 from torchrl_actionspaces.training.make import make_training_env
 from torchrl_actionspaces.transforms import (

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from plant import FreeSpacePlant, drive
 
-from torchrl_actionspaces.envs.robot import ASSETS
-from torchrl_actionspaces.envs.rotations import mat_to_rotvec, rotvec_to_mat
+from torchrl_actionspaces.robot.arm import ASSETS
+from torchrl_actionspaces.robot.rotations import mat_to_rotvec, rotvec_to_mat
 from torchrl_actionspaces.transforms import (
     ImpedanceController,
     InverseDynamicsController,

@@ -11,7 +11,7 @@ from test_recipes import SMALL, recipe, run
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.tools.evaluate import evaluate, main
 from torchrl_actionspaces.training.make import make_training_env
-from torchrl_actionspaces.training.policy import load_policies
+from torchrl_actionspaces.training.trained import load_policies
 
 SHORT = {
     "ppo": ["task=pushing", "controller=impedance", "frames_per_batch=256", "total_frames=512"],

@@ -3,7 +3,8 @@ import graph without a cycle:
 
     errors, cli                    the bad-input convention and the entry points' runner
     records                        a run's published records and the measures on them
-    envs                           the batched MuJoCo tasks, the arm, rotations, rendering
+    robot                          the arm's model, tools and scenes; rotations
+    envs                           the batched MuJoCo tasks, their perturbations, rendering
     transforms, algorithms         the controllers (on envs); the losses and stacked agents
     registry                       tasks, controllers and algorithms by name
     training                       the runtime the recipes share (settings, env, runs,
@@ -38,16 +39,17 @@ def module_name(path: Path) -> str:
 MODULES = {module_name(path): path for path in PACKAGE.rglob("*.py")}
 
 
-PACKAGES = ("records", "envs", "transforms", "algorithms", "training", "tools", "study")
+PACKAGES = ("records", "robot", "envs", "transforms", "algorithms", "training", "tools", "study")
 ALLOWED = {
     "base": {"base"},
     "records": {"base", "records"},
-    "envs": {"base", "envs"},
-    "transforms": {"base", "envs", "transforms"},
+    "robot": {"base", "robot"},
+    "envs": {"base", "robot", "envs"},
+    "transforms": {"base", "robot", "envs", "transforms"},
     "algorithms": {"base", "algorithms"},
-    "registry": {"base", "envs", "transforms", "algorithms", "registry"},
-    "training": {"base", "records", "envs", "transforms", "algorithms", "registry", "training"},
 }
+ALLOWED["registry"] = ALLOWED["transforms"] | ALLOWED["algorithms"] | {"registry"}
+ALLOWED["training"] = ALLOWED["registry"] | ALLOWED["records"] | {"training"}
 ALLOWED["root"] = ALLOWED["training"] | {"root"}
 ALLOWED["recipes"] = ALLOWED["training"] | {"recipes"}
 ALLOWED["tools"] = ALLOWED["training"] | {"analysis", "study definition", "tools"}
@@ -149,6 +151,57 @@ def test_each_layer_imports_only_the_layers_below_it():
     assert not crossing
 
 
+def module_level_imports(module: str) -> set[str]:
+    """The package's modules `module` imports when it is imported: its top-level
+    imports, those in top-level `if`/`try` blocks but `if TYPE_CHECKING:` (imports in
+    functions run later, if at all)."""
+    found: set[str] = set()
+
+    def visit(body: list[ast.stmt]) -> None:
+        for node in body:
+            if isinstance(node, ast.Import):
+                found.update(alias.name for alias in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                for alias in node.names:
+                    name = f"{node.module}.{alias.name}"
+                    found.add(name if name in MODULES else node.module)
+            elif isinstance(node, ast.If) and "TYPE_CHECKING" not in ast.unparse(node.test):
+                visit(node.body)
+                visit(node.orelse)
+            elif isinstance(node, ast.Try):
+                visit(node.body)
+
+    visit(ast.parse(MODULES[module].read_text()).body)
+    return (found & MODULES.keys()) - {module}
+
+
+def longest_chain_to_the_envs() -> list[str]:
+    """The longest simple path of module-level imports from a recipe module to the first
+    module of `envs` it reaches, both counted."""
+    graph = {module: module_level_imports(module) for module in MODULES}
+    best: list[str] = []
+
+    def walk(path: list[str]) -> None:
+        nonlocal best
+        if path[-1].startswith("torchrl_actionspaces.envs"):
+            best = max(best, path, key=len)
+            return
+        for target in sorted(graph[path[-1]] - set(path)):
+            walk([*path, target])
+
+    for recipe in sorted(m for m in MODULES if m.startswith("torchrl_actionspaces.recipes.")):
+        walk([recipe])
+    return best
+
+
+def test_a_recipe_reaches_the_envs_through_at_most_eight_modules():
+    """recipe -> training -> registry -> controller -> controller base -> env: a
+    training module importing another on the way to the registry, or a controller
+    another controller, shows here."""
+    chain = longest_chain_to_the_envs()
+    assert 0 < len(chain) <= 8, " -> ".join(chain)
+
+
 def test_the_package_root_holds_only_its_entry_points():
     """make_env and the registry's views (`__init__`), the registry, the bad-input
     errors, the command lines' runner and the gymnasium ids."""
@@ -167,7 +220,7 @@ print("submitit" if "submitit" in sys.modules else "")
 """
 
 
-LIBRARY = ("base", "records", "envs", "transforms", "algorithms", "registry", "training")
+LIBRARY = ("base", "records", "robot", "envs", "transforms", "algorithms", "registry", "training")
 
 
 @pytest.mark.parametrize(

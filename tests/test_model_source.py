@@ -16,7 +16,7 @@ from torchrl.envs import TransformedEnv
 
 from torchrl_actionspaces import CONTROLLERS, TASKS, make_env
 from torchrl_actionspaces.envs import HammerEnv
-from torchrl_actionspaces.envs.robot import NUM_JOINTS, compile_model, robot_xml
+from torchrl_actionspaces.robot.arm import NUM_JOINTS, compile_model, robot_xml
 from torchrl_actionspaces.study import CONTROLLER_ORDER as PAPER_CONTROLLERS
 from torchrl_actionspaces.transforms import ImpedanceController, TorqueController
 

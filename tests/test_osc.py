@@ -10,7 +10,7 @@ from plant import SAC_BOUND, FreeSpacePlant, approach_to_stretched_pose_torque, 
 from tensordict import TensorDict
 
 from torchrl_actionspaces import make_env
-from torchrl_actionspaces.envs.rotations import mat_to_rotvec
+from torchrl_actionspaces.robot.rotations import mat_to_rotvec
 from torchrl_actionspaces.transforms import ImpedanceController, OperationalSpaceController
 from torchrl_actionspaces.transforms.osc import task_torque
 

@@ -9,7 +9,7 @@ from torchrl.envs.utils import check_env_specs
 
 from torchrl_actionspaces.envs import PegInsertionEnv
 from torchrl_actionspaces.envs.peg_insertion import IK_JOINT_MARGIN_RAD, INWARD, site_pose_ik
-from torchrl_actionspaces.envs.robot import JOINT_LIMIT_RAD, robot_model
+from torchrl_actionspaces.robot.arm import JOINT_LIMIT_RAD, robot_model
 
 PEG_RADIUS_M = 0.006725
 DEPTH_M = 0.05

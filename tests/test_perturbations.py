@@ -9,8 +9,8 @@ from torchrl.envs import TransformedEnv
 
 from torchrl_actionspaces import make_env
 from torchrl_actionspaces.envs import HammerEnv, PegInsertionEnv, PushingEnv
-from torchrl_actionspaces.envs.robot import NUM_JOINTS, TOOL_SITES
 from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.robot.arm import NUM_JOINTS, TOOL_SITES
 from torchrl_actionspaces.transforms import InverseDynamicsController
 
 RNG = np.random.default_rng(0)

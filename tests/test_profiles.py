@@ -1,4 +1,4 @@
-"""The paper and released profiles (issue 12): what each resolves to, cell by cell, and
+"""The paper and released profiles: what each resolves to, cell by cell, and
 the physics of the released settings."""
 
 import inspect
@@ -13,15 +13,15 @@ from plant import FreeSpacePlant
 from torchrl_actionspaces.envs import HammerEnv, PegInsertionEnv, PushingEnv
 from torchrl_actionspaces.envs.peg_insertion import site_pose_ik
 from torchrl_actionspaces.envs.pushing import INITIAL_Q, PEG_DOWN
-from torchrl_actionspaces.envs.robot import (
+from torchrl_actionspaces.recipes import RECIPES
+from torchrl_actionspaces.registry import CONTROLLERS, TASKS
+from torchrl_actionspaces.robot.arm import (
     JOINT_LIMIT_RAD,
     TORQUE_LIMIT_NM,
     robot_model,
     subtree_mass,
 )
-from torchrl_actionspaces.envs.rotations import mat_to_rotvec, rotvec_to_mat
-from torchrl_actionspaces.recipes import RECIPES
-from torchrl_actionspaces.registry import CONTROLLERS, TASKS
+from torchrl_actionspaces.robot.rotations import mat_to_rotvec, rotvec_to_mat
 from torchrl_actionspaces.training.config import load_config
 from torchrl_actionspaces.training.make import make_env, make_training_env
 from torchrl_actionspaces.training.profiles import (

@@ -13,8 +13,8 @@ from torchrl.envs.utils import check_env_specs
 from torchrl_actionspaces.envs import PushingEnv
 from torchrl_actionspaces.envs.peg_insertion import site_pose_ik
 from torchrl_actionspaces.envs.pushing import INITIAL_Q
-from torchrl_actionspaces.envs.robot import robot_model
 from torchrl_actionspaces.recipes import RECIPES
+from torchrl_actionspaces.robot.arm import robot_model
 from torchrl_actionspaces.training.config import load_config
 from torchrl_actionspaces.training.make import make_training_env
 

@@ -11,11 +11,11 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from torchrl_actionspaces import runs as runs_module
 from torchrl_actionspaces.analysis.results import find_runs
 from torchrl_actionspaces.analysis.tables import make_table
 from torchrl_actionspaces.recipes import RECIPES
 from torchrl_actionspaces.study.plan import seed_state
+from torchrl_actionspaces.training import runs as runs_module
 from torchrl_actionspaces.training.config import load_config
 from torchrl_actionspaces.training.portable import portable_in_force
 from torchrl_actionspaces.training.runs import AgentRuns, cpu_info

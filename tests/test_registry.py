@@ -12,9 +12,9 @@ from torchrl_actionspaces import make_env, registry
 from torchrl_actionspaces.analysis import curves, tables
 from torchrl_actionspaces.analysis.results import find_runs
 from torchrl_actionspaces.envs import HammerEnv
-from torchrl_actionspaces.envs.robot import NUM_JOINTS
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.gymnasium_envs import env_id, register_cells
+from torchrl_actionspaces.robot.arm import NUM_JOINTS
 from torchrl_actionspaces.study import sweep
 from torchrl_actionspaces.training.config import load_config
 from torchrl_actionspaces.transforms import ControllerTransform, RobotState

@@ -10,7 +10,7 @@ import pytest
 
 from torchrl_actionspaces import TASKS, make_env
 from torchrl_actionspaces.envs.render import gl_backend
-from torchrl_actionspaces.envs.robot import LINKS
+from torchrl_actionspaces.robot.arm import LINKS
 
 # geoms of the task objects the camera must show, by body name
 TASK_BODIES = {"peg_insertion": ("hole",), "hammer": ("nail", "nail_block"), "pushing": ("block",)}

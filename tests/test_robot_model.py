@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from torchrl_actionspaces.envs.robot import (
+from torchrl_actionspaces.robot.arm import (
     JOINT_LIMIT_RAD,
     TORQUE_LIMIT_NM,
     robot_model,

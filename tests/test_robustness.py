@@ -16,7 +16,7 @@ from torchrl_actionspaces.recipes import RECIPES
 from torchrl_actionspaces.study import zero_shot as robustness
 from torchrl_actionspaces.training.actors import FORMAT
 from torchrl_actionspaces.training.config import load_config
-from torchrl_actionspaces.training.evaluation import evaluation_env
+from torchrl_actionspaces.training.make import evaluation_env
 
 SCALE = np.linspace(0.1, 1.0, 28)  # hammering: 28 observation entries
 BUDGET = 1_000_000  # steps per seed of the run records made here

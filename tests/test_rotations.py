@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from torchrl_actionspaces.envs.rotations import mat_to_rotvec, relative_rotvec, rotvec_to_mat
+from torchrl_actionspaces.robot.rotations import mat_to_rotvec, relative_rotvec, rotvec_to_mat
 
 
 @pytest.mark.parametrize("angle", [0.0, 1e-9, 1e-4, 0.3, 2.0, 2.999, 3.001, 3.1, np.pi - 1e-7])

@@ -12,8 +12,8 @@ import yaml
 from test_recipes import run
 
 from torchrl_actionspaces.algorithms.ensemble import stack_agents
-from torchrl_actionspaces.analysis import sac_checkpoints
 from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.tools import sac_checkpoints
 from torchrl_actionspaces.tools.sac_checkpoints import (
     MARKDOWN_COLUMNS,
     CheckpointMeasure,
@@ -22,9 +22,8 @@ from torchrl_actionspaces.tools.sac_checkpoints import (
     evaluation_episodes,
     tip_distance_m,
 )
-from torchrl_actionspaces.training.evaluation import evaluate_policy
-from torchrl_actionspaces.training.policy import LoadedPolicy
 from torchrl_actionspaces.training.runs import load_checkpoint
+from torchrl_actionspaces.training.trained import LoadedPolicy, evaluate_policy
 
 EPISODE = 4  # steps per episode in the hand-made buffer
 
@@ -116,7 +115,7 @@ def test_the_buffer_of_a_run_holds_its_last_episodes_in_order(short_run):
 
 
 def test_the_evaluation_episodes_are_those_evaluate_runs(short_run):
-    """The measured episodes are `evaluate.evaluate_policy`'s with the same seed: the
+    """The measured episodes are `trained.evaluate_policy`'s with the same seed: the
     same scores, and with gamma 1 the same returns; the probes start there."""
     run_dir, archive = short_run
     measure = CheckpointMeasure(run_dir, episodes=3, eval_seed=7)

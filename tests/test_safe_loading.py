@@ -22,8 +22,8 @@ from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.tools import convert_checkpoints, evaluate
 from torchrl_actionspaces.tools.export import export_actors
 from torchrl_actionspaces.training.actors import load_actor
-from torchrl_actionspaces.training.policy import load_policies
 from torchrl_actionspaces.training.runs import load_checkpoint
+from torchrl_actionspaces.training.trained import load_policies
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from plant import SAC_BOUND, FreeSpacePlant, approach_to_stretched_pose_torque
 
-from torchrl_actionspaces.envs.rotations import mat_to_rotvec
+from torchrl_actionspaces.robot.rotations import mat_to_rotvec
 from torchrl_actionspaces.transforms import (
     ImpedanceController,
     OperationalSpaceController,

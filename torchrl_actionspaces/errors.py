@@ -9,7 +9,9 @@ traceback. `optional_module` imports a dependency of an extra, or says which ext
 from __future__ import annotations
 
 import importlib
+from collections.abc import Mapping
 from types import ModuleType
+from typing import Any
 
 
 class InputError(ValueError):
@@ -33,3 +35,10 @@ def optional_module(name: str, extra: str, use: str) -> ModuleType:
         raise InputError(
             f'{use} needs {name}, which is not installed: pip install -e ".[{extra}]"'
         ) from error
+
+
+def check_positive(cfg: Mapping[str, Any], *keys: str) -> None:
+    """InputError unless every `cfg[key]` is > 0 (budgets, sizes, intervals)."""
+    for key in keys:
+        if not cfg[key] > 0:
+            raise InputError(f"{key} must be positive, got {cfg[key]}")

@@ -35,18 +35,16 @@ from torchrl_actionspaces.algorithms.ppo import PPOAgents, make_ppo_actor_critic
 from torchrl_actionspaces.algorithms.sac import SACAgents, make_sac_networks
 from torchrl_actionspaces.algorithms.td3 import TD3Agents, make_td3_networks
 from torchrl_actionspaces.envs import ArmTaskEnv, HammerEnv, PegInsertionEnv, PushingEnv
-from torchrl_actionspaces.envs.robot import JOINT_LIMIT_RAD
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.recipes import RECIPES
-from torchrl_actionspaces.transforms import (
-    ControllerTransform,
-    ImpedanceController,
-    InverseDynamicsController,
-    JointPDController,
-    OperationalSpaceController,
-    TorqueController,
-    VariableImpedanceController,
-)
+from torchrl_actionspaces.robot.arm import JOINT_LIMIT_RAD
+from torchrl_actionspaces.transforms.base import ControllerTransform
+from torchrl_actionspaces.transforms.impedance import ImpedanceController
+from torchrl_actionspaces.transforms.inverse_dynamics import InverseDynamicsController
+from torchrl_actionspaces.transforms.joint_pd import JointPDController
+from torchrl_actionspaces.transforms.osc import OperationalSpaceController
+from torchrl_actionspaces.transforms.torque import TorqueController
+from torchrl_actionspaces.transforms.variable_impedance import VariableImpedanceController
 
 # A policy's action distribution, the key of a controller's defaults: "gaussian" acts in
 # the controller's units and is clipped to its bound (PPO's Gaussian); "squashed" acts in

@@ -33,9 +33,9 @@ from torchrl.envs import EnvBase
 
 from torchrl_actionspaces.envs.perturbations import DelayLine, check_perturbations, perturb_world
 from torchrl_actionspaces.envs.render import SceneRenderer
-from torchrl_actionspaces.envs.robot import NUM_JOINTS, TOOL_SITES, TORQUE_LIMIT_NM, scene_model
-from torchrl_actionspaces.envs.rotations import cross
 from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.robot.arm import NUM_JOINTS, TOOL_SITES, TORQUE_LIMIT_NM, scene_model
+from torchrl_actionspaces.robot.rotations import cross
 
 SUBSTEP_DT_S = 0.01
 # MuJoCo's "Nan, Inf or huge value in QPOS/QVEL/QACC" (consecutive in mjtWarning), after

@@ -25,9 +25,9 @@ import mujoco
 import numpy as np
 
 from torchrl_actionspaces.envs.base import ArmTaskEnv
-from torchrl_actionspaces.envs.robot import NUM_JOINTS
-from torchrl_actionspaces.envs.rotations import rotvec_aligning
 from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.robot.arm import NUM_JOINTS
+from torchrl_actionspaces.robot.rotations import rotvec_aligning
 
 NAIL_TRAVEL_M = 0.10
 INITIAL_Q = np.array([0.0, -0.5, 0.0, -2.0, 0.0, 0.0, 0.0])

@@ -46,14 +46,14 @@ import numba
 import numpy as np
 
 from torchrl_actionspaces.envs.base import ArmTaskEnv
-from torchrl_actionspaces.envs.robot import JOINT_LIMIT_RAD, NUM_JOINTS, robot_model, scene_model
-from torchrl_actionspaces.envs.rotations import (
+from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.robot.arm import JOINT_LIMIT_RAD, NUM_JOINTS, robot_model, scene_model
+from torchrl_actionspaces.robot.rotations import (
     log_relative,
     mat_to_quat,
     relative_rotvec,
     rotvec_to_mat,
 )
-from torchrl_actionspaces.errors import InputError
 
 PEG_RADIUS_M = 0.006725
 HOLE_DEPTH_M = 0.05

@@ -18,8 +18,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from torchrl_actionspaces.envs.robot import NUM_JOINTS
 from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.robot.arm import NUM_JOINTS
 
 
 def check_perturbations(

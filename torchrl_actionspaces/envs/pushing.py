@@ -35,9 +35,9 @@ import numba
 import numpy as np
 
 from torchrl_actionspaces.envs.base import OBS_JOINT_SCALE, ArmTaskEnv
-from torchrl_actionspaces.envs.robot import NUM_JOINTS
-from torchrl_actionspaces.envs.rotations import log_relative, relative_rotvec
 from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.robot.arm import NUM_JOINTS
+from torchrl_actionspaces.robot.rotations import log_relative, relative_rotvec
 
 INITIAL_Q = np.array([-0.3964, 0.9037, 0.2983, -1.3277, 0.3214, 1.0627, -0.3716])
 TIP_HEIGHT_M = 1.18

@@ -29,18 +29,14 @@ from torchrl_actionspaces.algorithms.crossq import (
 from torchrl_actionspaces.algorithms.ensemble import AgentGenerators
 from torchrl_actionspaces.algorithms.offpolicy import AgentReplayBuffer
 from torchrl_actionspaces.cli import run_cli
-from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.errors import InputError, check_positive
 from torchrl_actionspaces.registry import default_reward_scale
-from torchrl_actionspaces.training.config import (
-    check_positive,
-    config_seeds,
-    recipe_config,
-    recipe_help,
-)
+from torchrl_actionspaces.training.config import config_seeds, recipe_config, recipe_help
 from torchrl_actionspaces.training.make import make_training_env
 from torchrl_actionspaces.training.portable import enter_portable
 from torchrl_actionspaces.training.replay_loop import train_from_replay
 from torchrl_actionspaces.training.runs import AgentRuns, seed_everything
+from torchrl_actionspaces.training.video import TrainingVideo
 
 
 def main(argv: list[str]) -> list[dict] | int:
@@ -111,6 +107,7 @@ def main(argv: list[str]) -> list[dict] | int:
         make_update=make_update,
         noise_shape=(2, cfg["batch_size"], action_dim),  # for a' ~ pi(s') and a~ ~ pi(s)
         reward_scale=reward_scale,
+        video=TrainingVideo(cfg, "crossq", run, agents, env),  # every video_interval steps
     )
 
 

@@ -26,13 +26,8 @@ from torchrl_actionspaces.algorithms.ppo import (
     ppo_agents_loss,
 )
 from torchrl_actionspaces.cli import run_cli
-from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.training.config import (
-    check_positive,
-    config_seeds,
-    recipe_config,
-    recipe_help,
-)
+from torchrl_actionspaces.errors import InputError, check_positive
+from torchrl_actionspaces.training.config import config_seeds, recipe_config, recipe_help
 from torchrl_actionspaces.training.make import make_collector, make_training_env
 from torchrl_actionspaces.training.portable import enter_portable
 from torchrl_actionspaces.training.runs import AgentRuns, EnvState, seed_everything, stable_mask

@@ -48,7 +48,6 @@ from torchrl.envs.utils import step_mdp
 
 from torchrl_actionspaces import registry
 from torchrl_actionspaces.cli import run_cli
-from torchrl_actionspaces.envs.robot import TOOL_SITES
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.registry import (
     ALGORITHMS,
@@ -60,6 +59,7 @@ from torchrl_actionspaces.registry import (
     default_reward_scale,
     task_label,
 )
+from torchrl_actionspaces.robot.arm import TOOL_SITES
 from torchrl_actionspaces.training.config import load_config, parse_list
 from torchrl_actionspaces.training.make import make_training_env
 from torchrl_actionspaces.training.policy import Policy, single_agent

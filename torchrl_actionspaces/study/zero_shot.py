@@ -33,7 +33,7 @@ from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.errors import InputError, MissingInputError
 from torchrl_actionspaces.study import ROBUSTNESS_GRID as GRID
 from torchrl_actionspaces.training.actors import Actor, load_actor, loaded_actor
-from torchrl_actionspaces.training.evaluation import evaluate_policy
+from torchrl_actionspaces.training.trained import evaluate_policy
 
 SCALE_FILE = "observation_scale.json"
 

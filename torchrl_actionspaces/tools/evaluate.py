@@ -3,7 +3,7 @@
     python -m torchrl_actionspaces.tools.evaluate RUN_DIR [--episodes 20] [--deterministic] \
         [--video FILE.mp4] [--seed S] [--out FILE.json]
 
-Loads each agent of RUN_DIR (`policy.load_policies`: the run, or each `seed<k>/` run
+Loads each agent of RUN_DIR (`trained.load_policies`: the run, or each `seed<k>/` run
 under it; or RUN_DIR is an exported actor's .json, `torchrl_actionspaces.tools.export`), runs
 `--episodes` episodes of its task and controller in a fresh env seeded with `--seed`,
 prints the mean score (the task metric at each episode's end) with a 95% bootstrap
@@ -25,8 +25,8 @@ from pathlib import Path
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.errors import InputError
 from torchrl_actionspaces.training.actors import loaded_actor
-from torchrl_actionspaces.training.evaluation import evaluate_policy, write_gif, write_video
-from torchrl_actionspaces.training.policy import load_policies
+from torchrl_actionspaces.training.evaluation import write_gif, write_video
+from torchrl_actionspaces.training.trained import evaluate_policy, load_policies
 
 
 def evaluate(

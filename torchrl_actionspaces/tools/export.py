@@ -3,7 +3,7 @@ tensors, its architecture as data).
 
     python -m torchrl_actionspaces.tools.export RUN_DIR OUT_DIR
 
-For each agent of RUN_DIR (`policy.load_policies`: the run, or each `seed<k>/` under it)
+For each agent of RUN_DIR (`trained.load_policies`: the run, or each `seed<k>/` under it)
 writes OUT_DIR/<algorithm>_<task>_<controller>_seed<k>.pt and .json beside it;
 `python -m torchrl_actionspaces.tools.evaluate OUT_DIR/<name>.json` evaluates one.
 """
@@ -15,7 +15,7 @@ from pathlib import Path
 
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.training.actors import export_actor
-from torchrl_actionspaces.training.policy import load_policies
+from torchrl_actionspaces.training.trained import load_policies
 
 
 def export_actors(run_dir: str | Path, out_dir: str | Path) -> list[Path]:

@@ -8,9 +8,9 @@ RUN_DIR is one seed's run directory (config.yaml, episodes.csv) of a one-world r
 (`num_envs=1`); ARCHIVE_DIR holds its checkpoints `ckpt_<frames>.pt` (the recipe keeps
 the last two; an archive keeps every one). Per checkpoint (`CheckpointRow`'s columns):
 
-- the policy on `episodes` evaluation episodes (the worlds of `evaluate.evaluation_env`
+- the policy on `episodes` evaluation episodes (the worlds of `make.evaluation_env`
   seeded `eval_seed`, the policy's noise from torch's generator seeded the same, as
-  `evaluate.evaluate_policy` runs them): the success rate of the mean action tanh(mu)
+  `trained.evaluate_policy` runs them): the success rate of the mean action tanh(mu)
   and of the sampled policy; the episodes the mean action solves here and did not at
   the previous checkpoint, and the reverse (`gained`, `lost`); the median closest
   approach of the tip to the hole bottom in its failed episodes; the RMS change of the
@@ -58,11 +58,12 @@ from torchrl_actionspaces.algorithms.sac import SACAgents, squashed_sample
 from torchrl_actionspaces.analysis.results import load_run
 from torchrl_actionspaces.cli import run_cli
 from torchrl_actionspaces.envs.peg_insertion import INWARD, SUCCESS_DISTANCE_M
-from torchrl_actionspaces.envs.robot import NUM_JOINTS
 from torchrl_actionspaces.errors import InputError, MissingInputError
-from torchrl_actionspaces.training.evaluation import MAX_WORLDS, evaluation_env
+from torchrl_actionspaces.robot.arm import NUM_JOINTS
+from torchrl_actionspaces.training.make import evaluation_env
 from torchrl_actionspaces.training.policy import Policy, single_agent
 from torchrl_actionspaces.training.runs import load_checkpoint
+from torchrl_actionspaces.training.trained import MAX_WORLDS
 
 # where hole_base - peg_tip sits in the observation, by its size (with and without joints)
 TIP_TO_HOLE_BASE = {29: slice(14, 17), 15: slice(0, 3)}
@@ -213,8 +214,8 @@ def probe_states(env, heights_m: dict[str, float]) -> dict[str, Tensor]:
 def evaluation_episodes(
     env, policy: Policy, *, deterministic: bool, seed: int, gamma: float
 ) -> EvaluationEpisodes:
-    """One episode in each world of `env` (`evaluate.evaluation_env`), its generators
-    and torch's seeded `seed` as `evaluate.evaluate_policy` seeds them: the same
+    """One episode in each world of `env` (`make.evaluation_env`), its generators
+    and torch's seeded `seed` as `trained.evaluate_policy` seeds them: the same
     episodes and scores."""
     env.base_env.set_seed([seed])
     torch.manual_seed(seed)

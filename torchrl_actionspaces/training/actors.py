@@ -1,6 +1,6 @@
 """A trained actor to publish: its weights as tensors and its architecture as data.
 
-`export_actor` writes an agent (`policy.LoadedPolicy`) as
+`export_actor` writes an agent (`trained.LoadedPolicy`) as
 OUT_DIR/<algorithm>_<task>_<controller>_seed<k>.pt, the actor's weights (a dict
 of tensors: read with `torch.load(weights_only=True)`, nothing in it runs), and .json
 beside it, which describes the actor in data:
@@ -39,8 +39,8 @@ from torch import Tensor, nn
 
 from torchrl_actionspaces.algorithms.sac import squashed_sample
 from torchrl_actionspaces.errors import InputError, MissingInputError
-from torchrl_actionspaces.training.policy import LoadedPolicy
 from torchrl_actionspaces.training.runs import refusal
+from torchrl_actionspaces.training.trained import LoadedPolicy
 
 FORMAT = "torchrl_actionspaces-actor-1"
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}

@@ -248,13 +248,6 @@ def _set(cfg: Config, key: str, value: Any) -> None:
     node[leaf] = _check_type(key, node[leaf], value) if leaf in node else value
 
 
-def check_positive(cfg: Config, *keys: str) -> None:
-    """InputError unless every `cfg[key]` is > 0 (budgets, sizes, intervals)."""
-    for key in keys:
-        if not cfg[key] > 0:
-            raise InputError(f"{key} must be positive, got {cfg[key]}")
-
-
 # Settings a resumed run may change: its budget, where and how it reports, which of its
 # seeds go on. Any other explicit setting must equal the run's own (its config.yaml).
 RESUME_MAY_CHANGE = (

@@ -1,13 +1,13 @@
-"""Episodes of a trained policy: its evaluation env, episodes side by side with their
-scores (the task metric at each episode's end), returns and lengths, a 95% bootstrap
-interval of the mean score, and the mp4 and GIF writers of their frames. The evaluation
-command (`tools.evaluate`), the training videos (`training.video`) and the studies'
-evaluations all run policies through these.
+"""Episodes of a policy: one in each world of an env side by side, with their scores
+(the task metric at each episode's end), returns and lengths and the frames of the
+recorded ones; and the mp4 and GIF writers of those frames. The training videos
+(`training.video`), the evaluation of trained agents (`trained.evaluate_policy`) and the
+experiments all run policies through these; the env comes from `make.evaluation_env`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,11 +16,6 @@ import torch
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import step_mdp
 
-from torchrl_actionspaces.records.measure import bootstrap_interval
-from torchrl_actionspaces.training.make import make_training_env
-from torchrl_actionspaces.training.policy import LoadedPolicy, Policy
-
-MAX_WORLDS = 64  # episodes run side by side in one env
 VIDEO_FPS = 10  # one frame per 10 Hz policy step: real time
 
 
@@ -36,17 +31,9 @@ class Episodes:
     frames: list[list[np.ndarray]] = field(default_factory=list)
 
 
-def evaluation_env(cfg: dict, algorithm: str, num_envs: int, seed: int) -> TransformedEnv:
-    """The run's task and controller with its training settings, raw observations (the
-    policy normalises), its own `seed`, and the episode return."""
-    return make_training_env(
-        {**cfg, "obs_norm": False, "seed": seed, "num_envs": num_envs}, algorithm, seeds=[seed]
-    )
-
-
 def run_episodes(
     env: TransformedEnv,
-    policy: Policy,
+    policy: Callable[..., torch.Tensor],
     *,
     deterministic: bool = False,
     record: int = 0,
@@ -87,57 +74,6 @@ def run_episodes(
         out.lengths.append(length)
         out.unstable.append(unstable)
     return out
-
-
-def evaluate_policy(
-    agent: LoadedPolicy,
-    episodes: int,
-    *,
-    seed: int = 0,
-    deterministic: bool = False,
-    record: int = 0,
-    width: int = 320,
-    height: int = 240,
-) -> tuple[dict, list[np.ndarray]]:
-    """`episodes` episodes of `agent` (worlds side by side, MAX_WORLDS at a time), env
-    and policy noise seeded by `seed`. Returns the result entry of eval.json and the
-    frames of the first `record` episodes, one after another."""
-    torch.manual_seed(seed)
-    total = Episodes()
-    env = evaluation_env(agent.cfg, agent.algorithm, min(episodes, MAX_WORLDS), seed)
-    while len(total.scores) < episodes:
-        if episodes - len(total.scores) < env.base_env.num_envs:
-            env.close()
-            env = evaluation_env(
-                agent.cfg, agent.algorithm, episodes - len(total.scores), seed + len(total.scores)
-            )
-        batch = run_episodes(
-            env,
-            agent.policy,
-            deterministic=deterministic,
-            record=max(0, min(record - len(total.frames), env.base_env.num_envs)),
-            width=width,
-            height=height,
-        )
-        for name in ("scores", "returns", "lengths", "unstable", "frames"):
-            getattr(total, name).extend(getattr(batch, name))
-    env.close()
-    low, high = bootstrap_interval(np.array(total.scores), np.mean, seed=seed)
-    result = {
-        "seed": agent.seed,
-        "algorithm": agent.algorithm,
-        "task": agent.cfg["task"],
-        "controller": agent.cfg["controller"],
-        "frames": agent.frames,
-        "episodes": episodes,
-        "mean_score": float(np.mean(total.scores)),
-        "ci95": [low, high],
-        "unstable_episodes": int(sum(total.unstable)),
-        "scores": total.scores,
-        "returns": total.returns,
-        "lengths": total.lengths,
-    }
-    return result, [frame for episode in total.frames for frame in episode]
 
 
 def write_video(path: str | Path, frames: Sequence[np.ndarray], fps: float = VIDEO_FPS) -> Path:

@@ -102,6 +102,14 @@ def make_training_env(cfg: dict, algorithm: str, seeds: list[int] | None = None)
     return env
 
 
+def evaluation_env(cfg: dict, algorithm: str, num_envs: int, seed: int) -> TransformedEnv:
+    """The run's task and controller with its training settings, raw observations (the
+    policy normalises), its own `seed`, and the episode return."""
+    return make_training_env(
+        {**cfg, "obs_norm": False, "seed": seed, "num_envs": num_envs}, algorithm, seeds=[seed]
+    )
+
+
 class WorkerCollector(MultiAsyncCollector):
     """TorchRL's asynchronous collector with worker processes (`Collector(num_collectors=k)`),
     the policy's weights (and buffers) shared in place, so the workers act with every

@@ -49,8 +49,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from torchrl_actionspaces import registry
-from torchrl_actionspaces.envs.robot import JOINT_LIMIT_RAD
 from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.robot.arm import JOINT_LIMIT_RAD
 
 PROFILES = ("paper", "released", "reproduction")
 Overrides = dict[str, Any]

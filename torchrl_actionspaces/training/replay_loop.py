@@ -3,17 +3,17 @@ each agent's world, its transitions into that agent's buffer, then `utd_ratio` u
 per environment step, with the bookkeeping of `runs.AgentRuns` (episodes, logs,
 checkpoints, the criterion, the stop signal) and the training videos.
 
-A recipe builds its env, run, agents, optimiser, buffer and collector policy, then
-calls `train_from_replay`; the algorithm enters only through `make_update` (after any
-resume, so that a compiled update is built on the loaded state) and the noise each
-update draws.
+A recipe builds its env, run, agents, optimiser, buffer, collector policy and training
+video (`video.TrainingVideo`), then calls `train_from_replay`; the algorithm enters
+only through `make_update` (after any resume, so that a compiled update is built on the
+loaded state) and the noise each update draws.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 from torch import Tensor, nn
@@ -23,7 +23,9 @@ from torchrl_actionspaces.algorithms.ensemble import AgentGenerators
 from torchrl_actionspaces.algorithms.offpolicy import AgentReplayBuffer, AgentsPolicy
 from torchrl_actionspaces.training.make import make_collector
 from torchrl_actionspaces.training.runs import AgentRuns, EnvState, stable_mask
-from torchrl_actionspaces.training.video import TrainingVideo
+
+if TYPE_CHECKING:
+    from torchrl_actionspaces.training.video import TrainingVideo
 
 Update = Callable[[dict[str, Tensor], Tensor], dict[str, Tensor]]
 
@@ -71,6 +73,7 @@ def train_from_replay(
     make_update: Callable[[], Update],
     noise_shape: tuple[int, ...],
     reward_scale: float,
+    video: TrainingVideo,
 ) -> list[dict]:
     """Train until every agent is done (budget, criterion or stop signal); each seed's
     summary. Each update samples `cfg["batch_size"]` transitions per agent and a
@@ -97,7 +100,7 @@ def train_from_replay(
         run.resume(components)
     update = make_update()  # after resume: a compiled update views the loaded state
 
-    video = TrainingVideo(cfg, algorithm, run, agents, env)  # every video_interval steps
+    video.start()  # its intervals from the resumed step count
     run.install_signal_handlers()
     run.progress()
     policy.warmup = run.frames < cfg["learning_starts"]  # uniform random actions until then

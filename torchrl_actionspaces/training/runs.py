@@ -51,11 +51,11 @@ from torchrl_actionspaces.errors import (
     CorruptFileError,
     InputError,
     MissingInputError,
+    check_positive,
     optional_module,
 )
 from torchrl_actionspaces.records.episodes import NAMES
 from torchrl_actionspaces.records.measure import EpisodeTracker
-from torchrl_actionspaces.training.config import check_positive, default_output_dir
 from torchrl_actionspaces.training.portable import portable_in_force
 
 LOGGER_BACKENDS = ("csv", "wandb", "none")
@@ -430,7 +430,9 @@ class AgentRuns:
         check_positive(cfg, "total_frames", "checkpoint_interval")
         self.cfg, self.algorithm, self.seeds = cfg, algorithm, list(seeds)
         self.num_agents = len(self.seeds)
-        self.dir = Path(cfg["output_dir"] or default_output_dir(cfg, algorithm))
+        if not cfg["output_dir"]:
+            raise InputError("output_dir is not set (a recipe's config sets the cell's own)")
+        self.dir = Path(cfg["output_dir"])
         self.seed_dirs = [self.dir / f"seed{seed}" for seed in self.seeds]
         overwrite = bool(cfg.get("overwrite"))
         if cfg["resume"] and not self._common_frames():  # before a directory is made

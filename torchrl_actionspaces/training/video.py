@@ -17,7 +17,8 @@ from typing import Any
 from torchrl.envs import TransformedEnv
 
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.training.evaluation import evaluation_env, run_episodes, write_video
+from torchrl_actionspaces.training.evaluation import run_episodes, write_video
+from torchrl_actionspaces.training.make import evaluation_env
 from torchrl_actionspaces.training.policy import Policy
 from torchrl_actionspaces.training.runs import AgentRuns, rng_state, set_rng_state
 
@@ -45,8 +46,13 @@ class TrainingVideo:
         if not isinstance(self.interval, int) or self.interval < 0:
             raise InputError(f"video_interval must be a non-negative integer, got {self.interval}")
         self.cfg, self.algorithm, self.run, self.agents, self.env = cfg, algorithm, run, agents, env
-        self._recorded = run.frames // self.interval if self.interval else 0
         self._envs: dict[int, TransformedEnv] = {}
+        self.start()
+
+    def start(self) -> None:
+        """Count the intervals from the run's step count now: after a resume, none of
+        those it passed before (a loop that resumes after building this calls it)."""
+        self._recorded = self.run.frames // self.interval if self.interval else 0
 
     def maybe_record(self, frames: int) -> list[Path]:
         """At `frames` steps, if an interval boundary was passed since the last videos,

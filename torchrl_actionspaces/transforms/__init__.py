@@ -3,8 +3,8 @@ four, then operational-space control and variable impedance (the controllers by 
 `registry.CONTROLLERS`).
 
 Each controller's file holds its law (a compiled kernel that both its `control` and its
-fused substep call); `base.py` the substep loop and the TorchRL plumbing, `model.py`
-the model quantities, `setpoints.py` the joint and pose setpoints, `kernels.py` the
+fused substep call); `base.py` the substep loop, the TorchRL plumbing and the joint and
+pose setpoint classes, `model.py` the model quantities, `kernels.py` the
 compiled pieces the laws share.
 """
 

@@ -35,7 +35,13 @@ import numba
 import numpy as np
 
 from torchrl_actionspaces.envs.base import clip_and_save
-from torchrl_actionspaces.transforms.base import INVERSE_DYNAMICS_FORMS, checked_choice
+from torchrl_actionspaces.transforms.base import (
+    INVERSE_DYNAMICS_FORMS,
+    STIFFNESS,
+    PoseSetpointController,
+    checked_choice,
+    task_gains,
+)
 from torchrl_actionspaces.transforms.kernels import (
     cholesky_solve,
     dot,
@@ -43,7 +49,6 @@ from torchrl_actionspaces.transforms.kernels import (
     task_space_acceleration,
 )
 from torchrl_actionspaces.transforms.model import KernelArrays, RobotState, read_quantities
-from torchrl_actionspaces.transforms.setpoints import STIFFNESS, PoseSetpointController, task_gains
 
 
 class ImpedanceController(PoseSetpointController):

@@ -28,14 +28,14 @@ import numba
 import numpy as np
 
 from torchrl_actionspaces.envs.base import clip_and_save
-from torchrl_actionspaces.envs.robot import JOINT_LIMIT_RAD
-from torchrl_actionspaces.transforms.kernels import inverse_dynamics_torque
-from torchrl_actionspaces.transforms.model import KernelArrays, RobotState, read_quantities
-from torchrl_actionspaces.transforms.setpoints import (
+from torchrl_actionspaces.robot.arm import JOINT_LIMIT_RAD
+from torchrl_actionspaces.transforms.base import (
     JointSetpointController,
     critical_damping,
     positive,
 )
+from torchrl_actionspaces.transforms.kernels import inverse_dynamics_torque
+from torchrl_actionspaces.transforms.model import KernelArrays, RobotState, read_quantities
 
 
 class InverseDynamicsController(JointSetpointController):

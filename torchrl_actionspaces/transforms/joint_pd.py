@@ -18,15 +18,15 @@ import numba
 import numpy as np
 
 from torchrl_actionspaces.envs.base import clip_and_save
-from torchrl_actionspaces.envs.robot import JOINT_LIMIT_RAD, NUM_JOINTS
 from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.robot.arm import JOINT_LIMIT_RAD, NUM_JOINTS
+from torchrl_actionspaces.transforms.base import JointSetpointController
 from torchrl_actionspaces.transforms.model import (
     NO_ROWS,
     KernelArrays,
     RobotState,
     read_quantities,
 )
-from torchrl_actionspaces.transforms.setpoints import JointSetpointController
 
 KP_PER_KG = 0.27
 KD_DT_S = 0.01

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from torchrl_actionspaces.envs.rotations import log_relative
+from torchrl_actionspaces.robot.rotations import log_relative
 
 
 @numba.njit(cache=True)

@@ -21,7 +21,7 @@ import mujoco.batch
 import numba
 import numpy as np
 
-from torchrl_actionspaces.envs.robot import NUM_JOINTS
+from torchrl_actionspaces.robot.arm import NUM_JOINTS
 
 
 @dataclass

@@ -37,6 +37,12 @@ from typing import Any
 import numba
 import numpy as np
 
+from torchrl_actionspaces.transforms.base import (
+    STIFFNESS,
+    PoseSetpointController,
+    positive,
+    task_gains,
+)
 from torchrl_actionspaces.transforms.kernels import (
     add_bias_and_damping,
     cholesky_factor,
@@ -46,12 +52,6 @@ from torchrl_actionspaces.transforms.kernels import (
     task_space_acceleration,
 )
 from torchrl_actionspaces.transforms.model import RobotState
-from torchrl_actionspaces.transforms.setpoints import (
-    STIFFNESS,
-    PoseSetpointController,
-    positive,
-    task_gains,
-)
 
 
 class OperationalSpaceController(PoseSetpointController):

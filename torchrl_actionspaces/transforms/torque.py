@@ -14,7 +14,7 @@ import numba
 import numpy as np
 
 from torchrl_actionspaces.envs.base import clip_and_save
-from torchrl_actionspaces.envs.robot import NUM_JOINTS
+from torchrl_actionspaces.robot.arm import NUM_JOINTS
 from torchrl_actionspaces.transforms.base import ControllerTransform
 from torchrl_actionspaces.transforms.model import (
     NO_ROWS,

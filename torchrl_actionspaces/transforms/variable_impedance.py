@@ -35,15 +35,15 @@ from typing import Any
 import numpy as np
 
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.transforms.impedance import impedance_law
-from torchrl_actionspaces.transforms.model import RobotState
-from torchrl_actionspaces.transforms.osc import osc_law
-from torchrl_actionspaces.transforms.setpoints import (
+from torchrl_actionspaces.transforms.base import (
     PoseSetpointController,
     critical_damping,
     positive,
     six,
 )
+from torchrl_actionspaces.transforms.impedance import impedance_law
+from torchrl_actionspaces.transforms.model import RobotState
+from torchrl_actionspaces.transforms.osc import osc_law
 
 LAWS = ("impedance", "osc")
 STIFFNESS_MIN = (0.2, 0.2, 0.2, 0.6, 0.6, 0.6)
