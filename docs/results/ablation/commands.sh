@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The ablation of issue 12: hammering (and peg insertion with impedance), starting from
+# The ablation: hammering (and peg insertion with impedance), starting from
 # profile=paper and switching one difference at a time to its released value, then all of
 # profile=released. Two seeds per setting, trained side by side in one process per cell;
 # each seed stops once it reaches the criterion (stop_at_criterion=true).
@@ -36,7 +36,7 @@ push() { row "$1" --tasks pushing --algorithms ppo \
 ppo paper                                              # the paper profile
 ppo ppo_lr released=ppo_lr                             # learning rate 1e-3
 sac sac_paper
-# Added 2026-12-16, 20:05 UTC, after the study's PPO pushing cells (profile=released)
+# Added after the study's PPO pushing cells (profile=released)
 # stayed at a rolling 0.6-0.8 through 1M steps: the released pushing observation is
 # the tip velocity alone (no positions); this row is released with the paper's.
 push push_observation profile=released paper=pushing_observation
@@ -49,7 +49,7 @@ ppo inverse_dynamics_form --controllers inverse_dynamics released=inverse_dynami
 ppo released_but_lr profile=released paper=ppo_lr      # everything released but the rate
 ppo hammer_observation released=hammer_observation,nail_observation_scale  # 16 numbers
 sac sac_hammer_observation released=hammer_observation,nail_observation_scale
-# Added 2026-12-17, 01:00 UTC, before it ran, and started then beside this script: SAC
+# Added before it ran, and started then beside this script: SAC
 # joint PD's Box (0.2 of each joint's half range, both profiles) moves an untrained
 # agent's tool 17 mm per step, against 72-111 mm with the other controllers (README,
 # "Why", item 3). This row is profile=released with the Box at the full half range: the

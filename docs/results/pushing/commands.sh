@@ -10,21 +10,21 @@
 # skips seeds complete under ROOT or published under PUBLISH and publishes each seed that
 # completes.
 #
-# Rows and the rule that fixed them, written before any of them ran (2026-12-20, 00:13
-# UTC), from the open-loop planner of README.md ("The reward's optimum"):
+# Rows and the rule that fixed them, written before any of them ran, from the open-loop
+# planner of README.md ("The reward's optimum"):
 # - push_weight: the block-position weight of the reward raised from 10 to 20, the
 #   smallest of 10, 20, 30 whose best-found open-loop return (CEM, impedance) scores the
 #   criterion or more (10: -1.086 at 0.82, while the score-1.0 push returns -1.39; 20:
 #   -1.742 at 1.00).
 # - push_obs_weight: push_weight with the paper's 26-number observation (the ablation's
 #   push_observation row is the observation alone).
-# - push_obs_ent0 (added 2026-12-20, 00:36 UTC, after push_weight's impedance seeds
+# - push_obs_ent0 (added after push_weight's impedance seeds
 #   stood at 0.65-0.71 at 0.82M and push_obs_weight's at 0.80 (seed 0, at 0.20M) and
 #   0.69): the paper's observation with PPO's entropy coefficient 0 instead of 0.01. The
 #   first study's PPO pushing policies grew their exploration std to 1.1-2.0 and their
 #   mean action scored up to 0.18 above their samples; the criterion counts the sampled
 #   training episodes.
-# Rule for the reproduction profile, fixed 2026-12-20, 00:59 UTC, before push_obs_weight's
+# Rule for the reproduction profile, fixed before push_obs_weight's
 # inverse-dynamics seeds and any of push_obs_ent0 finished: a row's change joins
 # profile=reproduction's pushing correction (beside the paper's observation) if its row
 # reaches the criterion (window 100) on more of its 4 runs than the observation alone
