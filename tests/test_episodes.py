@@ -1,5 +1,5 @@
 """The per-episode log's formats: a run's episodes.csv and the published episodes.npz
-(and the episodes.csv.gz of runs published before it) read back to the same numbers."""
+read back to the same numbers."""
 
 from __future__ import annotations
 
@@ -66,9 +66,8 @@ def test_npz_is_smaller_than_the_gzipped_csv_it_replaces(tmp_path):
 def test_the_end_steps_stored_as_increments_cost_almost_nothing(tmp_path):
     """A SAC run's 25k episodes (20 steps each, 1 env) of noisy float32 scores: stored as
     increments (a constant 20), the end steps add under 1 kB to the scores' own bytes;
-    stored as themselves (the npz of 2026-12-17) they add over 15 kB (on the study's
-    runs, 17 of SAC hammering joint PD seed 0's 62 kB). The earlier npz still reads to
-    the same numbers."""
+    stored as themselves they would add over 15 kB (on the study's runs, 17 of SAC
+    hammering joint PD seed 0's 62 kB)."""
     rng = np.random.default_rng(0)
     n = 25_000
     steps = np.arange(1, n + 1) * 20
@@ -87,29 +86,12 @@ def test_the_end_steps_stored_as_increments_cost_almost_nothing(tmp_path):
         return path.stat().st_size
 
     scores_alone = archive(tmp_path / "scores.npz", [("score", scores)])
-    (tmp_path / "old").mkdir()
     as_end_steps = archive(
-        tmp_path / "old" / "episodes.npz", [("end_step", steps.astype(np.int64)), ("score", scores)]
+        tmp_path / "end_steps.npz", [("end_step", steps.astype(np.int64)), ("score", scores)]
     )
     assert (tmp_path / "episodes.npz").stat().st_size - scores_alone < 1_000
     assert as_end_steps - scores_alone > 15_000
-    for new, old in zip(read_episodes(tmp_path), read_episodes(tmp_path / "old"), strict=True):
-        assert np.array_equal(new, old)
     assert read_episodes(tmp_path)[0].tolist() == steps.tolist()
-
-
-def test_runs_published_before_the_npz_format_still_read(tmp_path):
-    """A run published as episodes.csv.gz (shortest decimals) reads as its episodes.csv."""
-    text = csv_text()
-    short = "end_step,score,return\n" + "".join(
-        f"{10 * (i + 1)},{np.float32(v)},{np.float32(-v)}\n" for i, v in enumerate(VALUES)
-    )
-    (tmp_path / "episodes.csv.gz").write_bytes(gzip.compress(short.encode()))
-    run = tmp_path / "run"
-    run.mkdir()
-    (run / "episodes.csv").write_text(text)
-    for own, copy in zip(read_episodes(run), read_episodes(tmp_path), strict=True):
-        assert np.array_equal(own, copy, equal_nan=True)
 
 
 def test_bad_episode_logs_are_refused_not_rounded(tmp_path):

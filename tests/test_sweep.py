@@ -404,10 +404,11 @@ def test_a_seed_published_by_the_earlier_sweep_is_packed_in_place(tmp_path):
     text = "end_step,score,return\n" + "".join(f"{s},{c!r},{r}\n" for s, c, r in rows)
     seed_dir = tmp_path / "seed0"
     (seed_dir / "run" / "scalars").mkdir(parents=True)
-    (seed_dir / "episodes.csv.gz").write_bytes(gzip.compress(text.encode()))
+    (seed_dir / publish.FROZEN_SWEEP_EPISODES).write_bytes(gzip.compress(text.encode()))
     log = "".join(f"{s},{c}\n" for s, c, _ in rows)
     (seed_dir / "run" / "scalars" / "episode_score.csv").write_text(log)
-    before = episodes.read_episodes(seed_dir)
+    columns = episodes.parse_csv(text)
+    before = columns["end_step"], columns["score"].astype(np.float64)
     publish.pack_published(seed_dir)
     assert sorted(p.name for p in seed_dir.iterdir()) == ["episodes.npz", "run"]
     after = episodes.read_episodes(seed_dir)

@@ -47,8 +47,8 @@ def published_count(seed_dir: Path) -> int | None:
     """How many episodes a published seed directory holds: its episodes.csv.gz's rows
     (the frozen sweep's), else its episodes.npz's; None if neither reads whole."""
     try:
-        if (seed_dir / episodes.PUBLISHED_BEFORE).exists():
-            text = gzip.decompress((seed_dir / episodes.PUBLISHED_BEFORE).read_bytes()).decode()
+        if (seed_dir / publish.FROZEN_SWEEP_EPISODES).exists():
+            text = gzip.decompress((seed_dir / publish.FROZEN_SWEEP_EPISODES).read_bytes()).decode()
             return text.count("\n") - 1
         return len(episodes.read_episodes(seed_dir)[0])
     except (OSError, EOFError, ValueError):
@@ -65,7 +65,7 @@ def pack_new_seeds(tree: Path) -> list[Path]:
         ["git", "ls-files", "--others", "--modified", "--exclude-standard", "--", str(tree)],
         capture_output=True, text=True, check=True,
     ).stdout.split()  # fmt: skip
-    names = {"summary.json", episodes.PUBLISHED_BEFORE}
+    names = {"summary.json", publish.FROZEN_SWEEP_EPISODES}
     waiting = []
     for seed_dir in sorted({Path(n).parent for n in changed if Path(n).name in names}):
         try:
@@ -74,7 +74,7 @@ def pack_new_seeds(tree: Path) -> list[Path]:
             count = None
         if count is None or published_count(seed_dir) != count:
             waiting.append(seed_dir)
-        elif (seed_dir / episodes.PUBLISHED_BEFORE).exists():
+        elif (seed_dir / publish.FROZEN_SWEEP_EPISODES).exists():
             publish.pack_published(seed_dir)
     return waiting
 

@@ -11,10 +11,8 @@ own), whose cumulative sum is `end_step` (an end step itself costs LZMA about a 
 episode, its increments, mostly one episode length, almost nothing). The return stays
 in the run directory under the sweep's root (the published CSV log `episode_reward.csv`
 has its curve): it is most of the bytes (a score of 0 or 1 compresses to almost nothing,
-a return never does) and no result reads it. Runs published on 2026-12-17 hold
-`end_step` itself in their npz, and runs published before it `episodes.csv.gz` (all
-three columns, gzipped CSV); both are still read here. Any numpy reads the published
-file:
+a return never does) and no result reads it. Every committed run is in one of these
+two formats. Any numpy reads the published file:
 
     columns = np.load("episodes.npz")
     end_step, score = np.cumsum(columns["end_step_delta"]), columns["score"]
@@ -22,7 +20,6 @@ file:
 
 from __future__ import annotations
 
-import gzip
 import io
 import os
 import tempfile
@@ -34,8 +31,7 @@ import numpy as np
 COLUMNS = ("end_step", "score", "return")  # of episodes.csv
 PUBLISHED_COLUMNS = ("end_step_delta", "score")
 PUBLISHED = "episodes.npz"
-PUBLISHED_BEFORE = "episodes.csv.gz"  # runs published before 2026-12-17
-NAMES = ("episodes.csv", PUBLISHED, PUBLISHED_BEFORE)  # the files that hold a run's episodes
+NAMES = ("episodes.csv", PUBLISHED)  # the files that hold a run's episodes
 
 
 def parse_csv(text: str) -> dict[str, np.ndarray]:
@@ -100,9 +96,9 @@ def write_atomic(path: Path, data: bytes) -> None:
 
 def read_episodes(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
     """(end_step, score) of a run directory: from its episodes.csv, or its published
-    episodes.npz or episodes.csv.gz; empty arrays when there is none. Scores are read as
-    float32 and then widened, so every format gives the same float64 numbers. A directory
-    with more than one of them is ambiguous and raises ValueError."""
+    episodes.npz; empty arrays when there is none. Scores are read as float32 and then
+    widened, so both formats give the same float64 numbers. A directory with both is
+    ambiguous and raises ValueError."""
     present = [name for name in NAMES if (run_dir / name).exists()]
     if len(present) > 1:
         raise ValueError(f"{run_dir} holds {' and '.join(present)}: which is the run's?")
@@ -111,13 +107,9 @@ def read_episodes(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
     path = run_dir / present[0]
     if path.name == PUBLISHED:
         with np.load(path) as columns:
-            score = columns["score"]
-            if "end_step" in columns:  # published on 2026-12-17
-                end_step = columns["end_step"]
-            else:
-                end_step = np.cumsum(columns["end_step_delta"])
+            end_step, score = np.cumsum(columns["end_step_delta"]), columns["score"]
     else:
-        with open(path) if path.suffix == ".csv" else gzip.open(path, "rt") as f:
+        with open(path) as f:
             header = f.readline().strip().split(",")
             rows = [line.split(",") for line in f if line.strip()]
         step, column = header.index("end_step"), header.index("score")

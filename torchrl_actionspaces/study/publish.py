@@ -14,6 +14,9 @@ from torchrl_actionspaces.study.plan import RunSpec, seed_state
 
 LOG_BIN_STEPS = 10_000  # a published CSV log keeps one row per this many steps
 
+# What the study's sweep, frozen at its commit, publishes for a seed: its episodes.csv
+# gzipped (all three columns); `pack_published` turns it into episodes.npz.
+FROZEN_SWEEP_EPISODES = "episodes.csv.gz"
 
 def publish_seed(spec: RunSpec, seed: int, dest: Path, compact: bool = False) -> Path | None:
     """Copy a complete seed's small files into `dest` (same layout as the root): its
@@ -40,13 +43,13 @@ def publish_seed(spec: RunSpec, seed: int, dest: Path, compact: bool = False) ->
 
 def pack_published(seed_dir: Path) -> None:
     """Make a published seed directory small, in place: its episodes.csv (or the
-    episodes.csv.gz an earlier sweep published) becomes episodes.npz
+    `FROZEN_SWEEP_EPISODES` the study's frozen sweep publishes) becomes episodes.npz
     (`episodes.write_npz`: end steps and scores), and each CSV log keeps one row per
     `LOG_BIN_STEPS` steps (`thin_log`). Episodes that do not parse raise before anything
     is written; each file is replaced atomically, and the CSV is deleted last, so a
     directory that still holds it has not been packed completely (packing it again
     finishes the job)."""
-    sources = [seed_dir / n for n in ("episodes.csv", episodes.PUBLISHED_BEFORE)]
+    sources = [seed_dir / n for n in ("episodes.csv", FROZEN_SWEEP_EPISODES)]
     sources = [path for path in sources if path.exists()]
     for path in sources:
         data = path.read_bytes()
