@@ -50,7 +50,9 @@ def run_env(
 ) -> tuple[float, Recording]:
     """Policy steps/s of make_env stepping small random actions (seeded), and with
     `record` the episodes' start data and applied torques (then the time is not used)."""
-    env = make_env(task, controller, num_envs=num_envs, seed=0, physics_threads=threads)
+    env = make_env(
+        task, controller, num_envs=num_envs, seed=0, env_settings={"physics_threads": threads}
+    )
     env.transform.fuse_substeps = fused
     base = env.base_env
     bound = torch.as_tensor(env.transform.bound, dtype=torch.float32)

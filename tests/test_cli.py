@@ -37,7 +37,11 @@ def cli_error(capsys, main, argv: list[str], prog: str = "ppo.py") -> str:
         ("sac", ["logger.backend=tensorboard"], "unknown logger.backend 'tensorboard'"),
         ("ppo", ["controller=hybrid"], "unknown controller 'hybrid'; valid controllers:"),
         ("ppo", ["task=stacking"], "unknown task 'stacking'; valid tasks:"),
-        ("ppo", ["controller_settings.gain=2"], "unknown setting(s) ['gain'] for task"),
+        (
+            "ppo",
+            ["controller_settings.gain=2"],
+            "unknown impedance controller setting(s) ['gain']; valid: ",
+        ),
         ("ppo", ["controller_settings.bound=[1, 2]"], "bound must be one number or 6 numbers"),
         ("ppo", ["controller_settings.bound=-1"], "bound must be positive and finite"),
         (
@@ -164,6 +168,10 @@ def test_analysis_reports_a_crash_as_a_crash(tmp_path, monkeypatch):
         (
             [str(SCRIPTS / "sac.py"), "total_frames=-5"],
             "sac.py: error: total_frames must be positive, got -5",
+        ),
+        (
+            [str(SCRIPTS / "ppo.py"), "controller=inverse_dynamics", "controller_settings.kp=1.0"],
+            "ppo.py: error: inverse_dynamics controller setting 'kp' is now 'stiffness'",
         ),
         (
             ["-m", "torchrl_actionspaces.study.sweep", "--dry-run", "--seeds", "0-x"],

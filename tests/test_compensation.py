@@ -55,8 +55,9 @@ def kicked_hold(controller: str, compensation: str, **world) -> dict[str, float]
     (rad/s) at the end of any policy step and at the end of the hold, and the largest
     joint drift (rad) from the start pose."""
     env = make_env(
-        "hammer", controller, num_envs=4, seed=0, compensation=compensation,
-        episode_substeps=round(HOLD_S / DT), **world,
+        "hammer", controller, num_envs=4, seed=0,
+        controller_settings={"compensation": compensation},
+        env_settings={"episode_substeps": round(HOLD_S / DT), **world},
     )  # fmt: skip
     base = env.base_env
     td = env.reset()
@@ -107,7 +108,7 @@ def test_rigid_body_inverse_dynamics_reaches_the_commanded_acceleration_less_the
         qdot0 = rng.uniform(-0.5, 0.5, NUM_JOINTS) if moving else np.zeros(NUM_JOINTS)
         plant = FreeSpacePlant("peg", True, q0, qdot0)
         setpoint = ctrl.setpoint_from(rng.uniform(-0.2, 0.2, (1, 7)), plant.q, plant.qdot)
-        commanded = ctrl.kp * (setpoint[0] - plant.q) - ctrl.kd * plant.qdot
+        commanded = ctrl.stiffness * (setpoint[0] - plant.q) - ctrl.damping_gain * plant.qdot
         state = ctrl.robot_state(plant.q, plant.qdot)
         passive = np.linalg.solve(ctrl.discrete_mass_matrix(state)[0], ctrl.damping * qdot0)
         torque = ctrl.torque(setpoint, plant.q, plant.qdot)
@@ -185,13 +186,13 @@ def test_compensation_is_a_setting_of_the_model_based_controllers_only():
     does an unknown value."""
     for controller in MODEL_BASED:
         assert make_env("hammer", controller).transform.compensation == "full"
-        env = make_env("hammer", controller, compensation="rigid_body")
+        env = make_env("hammer", controller, controller_settings={"compensation": "rigid_body"})
         assert env.transform.compensation == "rigid_body"
     for controller in ("joint_pd", "torque"):
         with pytest.raises(InputError, match="compensation"):
-            make_env("hammer", controller, compensation="rigid_body")
+            make_env("hammer", controller, controller_settings={"compensation": "rigid_body"})
     with pytest.raises(InputError, match="unknown compensation 'damping'"):
-        make_env("hammer", "impedance", compensation="damping")
+        make_env("hammer", "impedance", controller_settings={"compensation": "damping"})
     overrides = ["task=hammer", "controller=inverse_dynamics", "num_envs=1", "profile=released"]
     cfg = load_config(RECIPES / "ppo.yaml", overrides, "ppo")
     assert make_training_env(cfg, "ppo").transform[0].compensation == "full"

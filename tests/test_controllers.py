@@ -51,7 +51,7 @@ def test_inverse_dynamics_reaches_commanded_acceleration_exactly():
         )
         action = rng.uniform(-0.2, 0.2, (1, 7))
         setpoint = ctrl.setpoint_from(action, plant.q, plant.qdot)
-        commanded = ctrl.kp * (setpoint[0] - plant.q) - ctrl.kd * plant.qdot
+        commanded = ctrl.stiffness * (setpoint[0] - plant.q) - ctrl.damping_gain * plant.qdot
         measured = measured_acceleration(plant, ctrl.torque(setpoint, plant.q, plant.qdot))
         np.testing.assert_allclose(measured, commanded[0], rtol=1e-8, atol=1e-8)
 
@@ -63,7 +63,7 @@ def test_inverse_dynamics_with_mismatched_model_is_measurably_inexact():
     ctrl = bound(InverseDynamicsController(mass_scale=1.2), gravity=False)
     plant = FreeSpacePlant("peg", False, Q_NOMINAL)
     setpoint = ctrl.setpoint_from(np.full((1, 7), 0.1), plant.q, plant.qdot)
-    commanded = (ctrl.kp * (setpoint[0] - plant.q))[0]
+    commanded = (ctrl.stiffness * (setpoint[0] - plant.q))[0]
     measured = measured_acceleration(plant, ctrl.torque(setpoint, plant.q, plant.qdot))
     relative = np.linalg.norm(measured - commanded) / np.linalg.norm(commanded)
     assert 0.1 < relative < 0.2
@@ -222,12 +222,12 @@ def test_inverse_dynamics_converges_decoupled_and_critically_damped():
     err, qdot = step_response(ctrl, 10.0)
     e, v, expected = 1.0, 0.0, []
     for _ in range(len(err)):
-        v += DT * (-ctrl.kp * e - ctrl.kd * v)
+        v += DT * (-ctrl.stiffness * e - ctrl.damping_gain * v)
         e += DT * v
         expected.append(e)
     np.testing.assert_allclose(err, np.repeat(np.array(expected)[:, None], 7, 1), atol=1e-8)
     t = DT * np.arange(1, len(err) + 1)
-    w = np.sqrt(ctrl.kp)
+    w = np.sqrt(ctrl.stiffness)
     np.testing.assert_allclose(err[:, 0], (1 + w * t) * np.exp(-w * t), atol=0.01)
     assert np.abs(err[-1]).max() < 1e-3 and np.abs(qdot[-1]).max() < 1e-4
 

@@ -59,8 +59,13 @@ def test_bad_names_and_actions_raise_clear_errors():
         make_env("juggling", "impedance")
     with pytest.raises(ValueError, match="valid controllers: .*joint_pd"):
         make_env("hammer", "hybrid")
-    with pytest.raises(ValueError, match="valid settings: .*mass_scale"):
-        make_env("hammer", "impedance", stiffnes=3.0)
+    with pytest.raises(ValueError, match="unknown impedance controller .*valid: .*mass_scale"):
+        make_env("hammer", "impedance", controller_settings={"stiffnes": 3.0})
+    with pytest.raises(ValueError, match="unknown hammer env setting.*'bound'"):
+        make_env("hammer", "impedance", env_settings={"bound": 1.0})
+    renamed = "^inverse_dynamics controller setting 'kd' is now 'damping'$"
+    with pytest.raises(InputError, match=renamed):
+        make_env("hammer", "inverse_dynamics", controller_settings={"kd": 2.0})
     env = make_env("hammer", "joint_pd", num_envs=3, seed=0)
     env.reset()
     action = torch.zeros(3, 7)
@@ -73,16 +78,14 @@ def test_settings_reach_env_and_controller():
     env = make_env(
         "hammer",
         "inverse_dynamics",
-        physics_steps_per_substep=5,
-        kp=1.0,
-        scale_rad=1.0,
-        bound=3.0,
-        mass_scale=1.1,
+        env_settings={"physics_steps_per_substep": 5},
+        controller_settings={"stiffness": 1.0, "scale_rad": 1.0, "bound": 3.0, "mass_scale": 1.1},
     )
     env.reset()
     assert env.base_env.model.opt.timestep == pytest.approx(0.002)
     ctrl = env.transform
-    assert ctrl.kp == 1.0 and ctrl.kd == pytest.approx(2.0) and ctrl.mass_scale == 1.1
+    assert ctrl.stiffness == 1.0 and ctrl.damping_gain == pytest.approx(2.0)
+    assert ctrl.mass_scale == 1.1
     assert ctrl.timestep_s == pytest.approx(0.002)
     np.testing.assert_allclose(env.action_spec.space.high[0].numpy(), 3.0)
 
@@ -92,14 +95,16 @@ def test_model_tool_mass_reaches_every_controller(controller):
     """`model_tool_mass_kg` is a setting of every controller: its own model's tool then
     weighs that, so it computes its quantities from that model, not the simulation's;
     the default None is the simulated tool. A mass that is not positive is refused."""
-    ctrl = make_env("pushing", controller, model_tool_mass_kg=0.1582).transform
+    ctrl = make_env(
+        "pushing", controller, controller_settings={"model_tool_mass_kg": 0.1582}
+    ).transform
     assert ctrl.model.body_mass[ctrl.model.body("tool").id] == 0.1582
     assert ctrl._simulation is None
     default = make_env("pushing", controller).transform
     assert default.model_tool_mass_kg is None and default._simulation is not None
     assert default.model.body_mass[default.model.body("tool").id] == 1.0
     with pytest.raises(InputError, match="model_tool_mass_kg must be positive"):
-        make_env("pushing", controller, model_tool_mass_kg=0.0)
+        make_env("pushing", controller, controller_settings={"model_tool_mass_kg": 0.0})
 
 
 @pytest.mark.parametrize(
@@ -115,7 +120,11 @@ def test_impedance_scales_and_frame_follow_the_task(task, expected):
     0.9 m, 0.3 rad in the world frame for hammering and pushing; explicit settings win."""
     ctrl = make_env(task, "impedance").transform
     assert (ctrl.position_scale_m, ctrl.rotation_scale_rad, ctrl.position_frame) == expected
-    ctrl = make_env(task, "impedance", position_scale_m=0.5, position_frame="world").transform
+    ctrl = make_env(
+        task,
+        "impedance",
+        controller_settings={"position_scale_m": 0.5, "position_frame": "world"},
+    ).transform
     assert (ctrl.position_scale_m, ctrl.position_frame) == (0.5, "world")
 
 
@@ -165,7 +174,13 @@ def test_reward_aggregation_takes_torchrl_multiaction_names(aggregation):
     """reward_aggregation (TorchRL MultiAction's names) combines a policy step's substep
     rewards r dt: "sum" (the default), "mean" over the substeps the world ran, "last"
     the last one's. A world that diverges in substep 5 ran 5 substeps, the 5th worth 0."""
-    env = make_env("pushing", "joint_pd", num_envs=2, seed=0, reward_aggregation=aggregation)
+    env = make_env(
+        "pushing",
+        "joint_pd",
+        num_envs=2,
+        seed=0,
+        env_settings={"reward_aggregation": aggregation},
+    )
     base = env.base_env
     advance, recorded = base.advance, []
 
@@ -187,7 +202,7 @@ def test_reward_aggregation_takes_torchrl_multiaction_names(aggregation):
     }[aggregation]
     np.testing.assert_allclose(td["next", "reward"][:, 0].numpy(), expected, rtol=1e-6)
     with pytest.raises(ValueError, match="valid: sum, mean, last"):
-        make_env("hammer", "joint_pd", reward_aggregation="stack")
+        make_env("hammer", "joint_pd", env_settings={"reward_aggregation": "stack"})
 
 
 @pytest.mark.parametrize("controller", list(CONTROLLERS))
@@ -205,7 +220,9 @@ def test_algorithm_selects_the_controllers_defaults(controller):
     assert torch.equal(
         default, make_env("hammer", controller, algorithm="ppo").action_spec.space.high
     )
-    bound = make_env("hammer", controller, algorithm="sac", bound=0.3).action_spec.space.high
+    bound = make_env(
+        "hammer", controller, algorithm="sac", controller_settings={"bound": 0.3}
+    ).action_spec.space.high
     assert torch.all(bound[0, :6] == 0.3)
     with pytest.raises(ValueError, match="unknown algorithm 'a2c'; valid algorithms: ppo, sac"):
         make_env("hammer", controller, algorithm="a2c")

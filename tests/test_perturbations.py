@@ -165,7 +165,7 @@ def test_observation_noise_has_its_std_and_leaves_the_worlds_alone():
 )
 def test_impossible_perturbations_are_refused(setting):
     with pytest.raises(InputError):
-        make_env("hammer", "impedance", num_envs=1, **setting)
+        make_env("hammer", "impedance", num_envs=1, env_settings=setting)
 
 
 def test_the_defaults_change_nothing():
@@ -183,7 +183,9 @@ def test_the_defaults_change_nothing():
 def peak_joint_speed(controller: str, **settings) -> float:
     """Peg insertion, 8 worlds: three policy steps of small seeded random actions, then
     seventeen holding the setpoint; the largest joint speed (rad/s) at the end."""
-    env = make_env("peg_insertion", controller, num_envs=8, seed=0, **settings)
+    env = make_env(
+        "peg_insertion", controller, num_envs=8, seed=0, env_settings=settings
+    )
     torch.manual_seed(0)
     td = env.reset()
     for t in range(20):

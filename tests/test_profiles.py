@@ -323,7 +323,9 @@ def _bound_pd(kd_from: str) -> JointPDController:
 
 def test_released_hammer_episode_is_31_policy_steps():
     """episode_substeps=310: done (truncated) after 31 policy steps, not before."""
-    env = make_env("hammer", "torque", episode_substeps=310, num_envs=2, seed=0)
+    env = make_env(
+        "hammer", "torque", env_settings={"episode_substeps": 310}, num_envs=2, seed=0
+    )
     rollout = env.rollout(40, policy=lambda td: td.set("action", torch.zeros(2, 7)))
     assert rollout.shape[-1] == 31
     done = rollout["next", "done"][..., 0]
@@ -371,7 +373,7 @@ def test_released_nail_limit_is_soft_and_its_friction_holds():
 def test_released_torque_limit_is_300_on_every_joint():
     """torque_limit_nm=300: 100 N m on joint 6 is applied unclipped (the iiwa's limit is
     40), and 400 N m is clipped to 300, by the env and the controller alike."""
-    env = make_env("hammer", "torque", torque_limit_nm=300.0, seed=0)
+    env = make_env("hammer", "torque", env_settings={"torque_limit_nm": 300.0}, seed=0)
     base, ctrl = env.base_env, env.transform
     env.reset()
     torque = np.zeros((1, 7))

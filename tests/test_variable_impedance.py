@@ -81,7 +81,7 @@ def test_commanded_stiffness_is_realised_under_a_steady_force(law, a_K):
     and 0.015 rad/s, the tip 0.1 mm/s). F = 0.01 K N keeps e near 1.4 cm."""
     ctrl = VariableImpedanceController(position_scale_m=0.05, rotation_scale_rad=0.1, law=law)
     ctrl.bind("peg", gravity=True, num_envs=1)
-    K = ctrl.stiffness(np.full(6, a_K))
+    K = ctrl.stiffness_of(np.full(6, a_K))
     force = np.array([0.01 * K[0], 0.0, 0.0])
     plant = FreeSpacePlant("peg", True, Q_NOMINAL)
     m, d = plant.model, plant.data

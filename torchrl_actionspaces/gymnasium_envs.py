@@ -43,15 +43,16 @@ def env_id(task: str, controller: str) -> str:
 
 
 class ActionSpaceEnv(gymnasium.Env):
-    """One world of `task` driven through `controller`; settings as for `make_env`.
+    """One world of `task` driven through `controller`; `env_settings` and
+    `controller_settings` as for `make_env`.
 
     `algorithm` (a registered algorithm's name, default SAC) selects its controller
-    defaults (action bound, and for SAC with inverse dynamics scale and Kp) beneath
-    `settings`, as `make_env` does. SAC's box is the default because a squashed policy
-    acts anywhere in it, as a uniform draw does; PPO's boxes are limits that clip a
-    Gaussian of std 1 in the controller's units (the torque box, joint 1 up to 300 N m,
-    clips noise of std 2.2 N m): sampled uniformly, the torque box spins the light wrist
-    past the stability limit within a step.
+    defaults (action bound, and for SAC with inverse dynamics scale and stiffness)
+    beneath `controller_settings`, as `make_env` does. SAC's box is the default because
+    a squashed policy acts anywhere in it, as a uniform draw does; PPO's boxes are
+    limits that clip a Gaussian of std 1 in the controller's units (the torque box,
+    joint 1 up to 300 N m, clips noise of std 2.2 N m): sampled uniformly, the torque
+    box spins the light wrist past the stability limit within a step.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -63,13 +64,20 @@ class ActionSpaceEnv(gymnasium.Env):
         seed: int | None = None,
         algorithm: str = GYM_ALGORITHM,
         render_mode: str | None = None,
-        **settings,
+        env_settings: dict[str, Any] | None = None,
+        controller_settings: dict[str, Any] | None = None,
     ) -> None:
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise InputError(f"unknown render_mode {render_mode!r}; valid: rgb_array (or None)")
         self.render_mode = render_mode
         transformed = make_env(
-            task, controller, num_envs=1, seed=seed, algorithm=algorithm, **settings
+            task,
+            controller,
+            num_envs=1,
+            seed=seed,
+            algorithm=algorithm,
+            env_settings=env_settings,
+            controller_settings=controller_settings,
         )
         self.base = transformed.base_env
         self.controller = transformed.transform

@@ -448,7 +448,11 @@ register_controller(
         gym_name="InverseDynamics",
         defaults={
             "gaussian": {"bound": JOINT_LIMIT_RAD.tolist()},
-            "squashed": {"bound": (3 * JOINT_LIMIT_RAD).tolist(), "scale_rad": 1.0, "kp": 1.0},
+            "squashed": {
+                "bound": (3 * JOINT_LIMIT_RAD).tolist(),
+                "scale_rad": 1.0,
+                "stiffness": 1.0,
+            },
         },
         paper_order=2,
         released={"inverse_dynamics_form": "continuous"},

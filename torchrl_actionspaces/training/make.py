@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import inspect
+from collections.abc import Mapping
 from functools import partial
+from typing import Any
 
 import torch
 from torchrl.collectors import Collector, MultiAsyncCollector
@@ -29,44 +31,54 @@ def _keywords(cls: type) -> set[str]:
     return names
 
 
+def _check_settings(
+    settings: Mapping[str, Any], valid: set[str], what: str, renamed: Mapping[str, str]
+) -> None:
+    """InputError at a key of `settings` that is not in `valid`: one naming its new name
+    where it was renamed, else one listing the valid keys."""
+    for key in settings:
+        if key in renamed and key not in valid:
+            raise InputError(f"{what} setting {key!r} is now {renamed[key]!r}")
+    unknown = sorted(set(settings) - valid)
+    if unknown:
+        raise InputError(f"unknown {what} setting(s) {unknown}; valid: {sorted(valid)}")
+
+
 def make_env(
     task: str,
     controller: str,
     *,
     num_envs: int = 1,
-    seed: int | None = None,
+    seed: int | list[int] | None = None,
     device: str | torch.device = "cpu",
     algorithm: str = registry.DEFAULT_ALGORITHM,
-    **settings,
+    env_settings: Mapping[str, Any] | None = None,
+    controller_settings: Mapping[str, Any] | None = None,
 ) -> TransformedEnv:
-    """`TransformedEnv(<Task>Env(num_envs), <Controller>(...))`, the controller first.
+    """`TransformedEnv(<Task>Env(num_envs, **env_settings), <Controller>(**settings))`,
+    the controller first.
 
     `algorithm` (a registered algorithm's name; default the first, PPO) selects the
     controller's defaults for its action family (the action bound, and for a squashed
-    policy with inverse dynamics scale and Kp: `registry.controller_defaults`) beneath
-    `settings`. `settings` go to the task env or the controller, whichever takes
-    the name (for example `hole_clearance_m=0.007`, `physics_steps_per_substep=5`,
-    `bound=1.0`, `mass_scale=1.1`). Unknown names, and settings a controller cannot take,
-    raise InputError (a ValueError) listing the valid ones.
+    policy with inverse dynamics scale and stiffness: `registry.controller_defaults`)
+    beneath `controller_settings`. `env_settings` are the task env's (for example
+    `hole_clearance_m=0.007`, `physics_steps_per_substep=5`, `mass_scale` of the world's
+    robot), `controller_settings` the controller's (`bound=1.0`, `mass_scale=1.1` of its
+    model). An unknown key in either, or a setting the controller cannot take, raises
+    InputError (a ValueError) naming the valid ones.
     """
     env_cls = registry.task(task).env
     ctrl_cls = registry.controller(controller).transform
-    settings = {**controller_defaults(controller, algorithm), **settings}
-    env_keys = _keywords(env_cls) - {"seed", "device"}
-    ctrl_keys = _keywords(ctrl_cls)
-    unknown = set(settings) - env_keys - ctrl_keys
-    if unknown:
-        raise InputError(
-            f"unknown setting(s) {sorted(unknown)} for task {task!r} with controller "
-            f"{controller!r}; valid settings: {sorted(env_keys | ctrl_keys)}"
-        )
-    base = env_cls(
-        num_envs,
-        seed=seed,
-        device=device,
-        **{k: v for k, v in settings.items() if k in env_keys},
+    env_settings = dict(env_settings or {})
+    _check_settings(env_settings, _keywords(env_cls) - {"seed", "device"}, f"{task} env", {})
+    _check_settings(
+        controller_settings or {},
+        _keywords(ctrl_cls),
+        f"{controller} controller",
+        ctrl_cls.renamed_settings,
     )
-    ctrl_settings = {k: v for k, v in settings.items() if k in ctrl_keys}
+    ctrl_settings = {**controller_defaults(controller, algorithm), **(controller_settings or {})}
+    base = env_cls(num_envs, seed=seed, device=device, **env_settings)
     try:  # a controller's constructor only converts and checks its settings
         transform = ctrl_cls(**ctrl_settings)
     except (TypeError, ValueError) as error:
@@ -94,7 +106,8 @@ def make_training_env(cfg: dict, algorithm: str, seeds: list[int] | None = None)
         num_envs=cfg["num_envs"] * len(seeds),
         seed=seeds,
         algorithm=algorithm,
-        **{**cfg["controller_settings"], **cfg["env_settings"]},
+        env_settings=cfg["env_settings"],
+        controller_settings=cfg["controller_settings"],
     )
     env.append_transform(RewardSum())
     if cfg["obs_norm"]:

@@ -31,6 +31,7 @@ at t_k, and the gain helpers of the laws they feed.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import ClassVar
 
 import mujoco
 import mujoco.batch
@@ -125,6 +126,9 @@ class ControllerTransform(Transform):
 
     reuse_simulation = True
     fuse_substeps = True
+
+    # a keyword renamed -> its name now: `make_env` refuses the old name, naming the new
+    renamed_settings: ClassVar[dict[str, str]] = {}
 
     def __init__(
         self,

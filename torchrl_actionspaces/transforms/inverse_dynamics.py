@@ -24,6 +24,8 @@ action. What the law cancels of the joint damping (`compensation`):
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numba
 import numpy as np
 
@@ -44,8 +46,9 @@ class InverseDynamicsController(JointSetpointController):
     Args:
         scale_rad: joint setpoint change per unit action (rad).
         bound: action bound, policy units (PPO default: the joint half-range in rad;
-            SAC: 3 x half-range with scale 1.0 rad and Kp 1.0).
-        kp: stiffness (s^-2). kd: damping (s^-1), default 2 sqrt(kp).
+            SAC: 3 x half-range with scale 1.0 rad and stiffness 1.0 s^-2).
+        stiffness: Kp, a gain on the joint acceleration (s^-2), the same for every
+            joint. damping: Kd (s^-1), default 2 sqrt(stiffness).
         velocity_setpoints: the action also carries qd_des = velocity_scale_rad_s a[7:].
         velocity_scale_rad_s: qd_des per unit action (rad/s); default scale_rad / 1 s.
         inverse_dynamics_form: "discrete" (exact for the Euler step) or "continuous"
@@ -54,13 +57,15 @@ class InverseDynamicsController(JointSetpointController):
             joint damping left to act).
     """
 
+    renamed_settings: ClassVar[dict[str, str]] = {"kp": "stiffness", "kd": "damping"}
+
     def __init__(
         self,
         *,
         scale_rad: float = 2.0,
         bound: float | np.ndarray | None = None,
-        kp: float = 1.1,
-        kd: float | None = None,
+        stiffness: float = 1.1,
+        damping: float | None = None,
         velocity_setpoints: bool = False,
         velocity_scale_rad_s: float | None = None,
         mass_scale: float = 1.0,
@@ -81,15 +86,15 @@ class InverseDynamicsController(JointSetpointController):
             inverse_dynamics_form=inverse_dynamics_form,
             compensation=compensation,
         )
-        self.kp = positive("kp", kp)
-        self.kd = critical_damping(self.kp) if kd is None else float(kd)
+        self.stiffness = positive("stiffness", stiffness)
+        self.damping_gain = critical_damping(self.stiffness) if damping is None else float(damping)
 
     def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
         q_des, qd_des = setpoint
         u = np.empty_like(state.q)
         inverse_dynamics_law(
-            q_des, qd_des, self.kp, self.kd, self.dt_damping, self.cancelled_damping,
-            state.H, state.bias, state.q, state.qdot, u,
+            q_des, qd_des, self.stiffness, self.damping_gain, self.dt_damping,
+            self.cancelled_damping, state.H, state.bias, state.q, state.qdot, u,
         )  # fmt: skip
         return u
 
@@ -98,9 +103,9 @@ class InverseDynamicsController(JointSetpointController):
     ) -> bool:
         q_des, qd_des = setpoint
         return inverse_dynamics_substep(
-            q_des, qd_des, self.kp, self.kd, self.dt_damping, self.cancelled_damping,
-            arrays.model, arrays.gravity_model, arrays.outputs, arrays.q, arrays.qdot,
-            arrays.u, torque,
+            q_des, qd_des, self.stiffness, self.damping_gain, self.dt_damping,
+            self.cancelled_damping, arrays.model, arrays.gravity_model, arrays.outputs,
+            arrays.q, arrays.qdot, arrays.u, torque,
         )  # fmt: skip
 
 
@@ -108,8 +113,8 @@ class InverseDynamicsController(JointSetpointController):
 def inverse_dynamics_law(
     q_des: np.ndarray,
     qd_des: np.ndarray,
-    kp: float,
-    kd: float,
+    stiffness: float,
+    damping: float,
     dt_damping: np.ndarray,
     cancelled_damping: np.ndarray,
     H: np.ndarray,
@@ -123,7 +128,7 @@ def inverse_dynamics_law(
     qdd = np.empty_like(u)
     for n in range(u.shape[0]):
         for j in range(u.shape[1]):
-            qdd[n, j] = kp * (q_des[n, j] - q[n, j]) + kd * (qd_des[n, j] - qdot[n, j])
+            qdd[n, j] = stiffness * (q_des[n, j] - q[n, j]) + damping * (qd_des[n, j] - qdot[n, j])
     inverse_dynamics_torque(H, dt_damping, qdd, bias, cancelled_damping, qdot, u)
 
 
@@ -131,8 +136,8 @@ def inverse_dynamics_law(
 def inverse_dynamics_substep(
     q_des: np.ndarray,
     qd_des: np.ndarray,
-    kp: float,
-    kd: float,
+    stiffness: float,
+    damping: float,
     dt_damping: np.ndarray,
     cancelled_damping: np.ndarray,
     model: tuple,
@@ -148,7 +153,7 @@ def inverse_dynamics_substep(
     arrays); whether any world is finished."""
     read_quantities(model, gravity_model, outputs)
     inverse_dynamics_law(
-        q_des, qd_des, kp, kd, dt_damping, cancelled_damping, outputs[0], outputs[1], q,
+        q_des, qd_des, stiffness, damping, dt_damping, cancelled_damping, outputs[0], outputs[1], q,
         qdot, u,
     )  # fmt: skip
     return clip_and_save(u, *torque)

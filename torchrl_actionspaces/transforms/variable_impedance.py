@@ -90,12 +90,12 @@ class VariableImpedanceController(PoseSetpointController):
         self.pinv_damping = float(pinv_damping)
         self.inertia_damping = positive("inertia_damping", inertia_damping)
 
-    def stiffness(self, a_K: np.ndarray) -> np.ndarray:
+    def stiffness_of(self, a_K: np.ndarray) -> np.ndarray:
         """K = K_min (K_max / K_min)^((a_K + 1) / 2) (s^-2) for a_K in [-1, 1], (N, 6)."""
         return self.stiffness_min * (self.stiffness_max / self.stiffness_min) ** ((a_K + 1) / 2)
 
     def setpoint(self, action: np.ndarray, state: RobotState) -> tuple[np.ndarray, ...]:
-        K = self.stiffness(action[:, self.pose_dim :])
+        K = self.stiffness_of(action[:, self.pose_dim :])
         return (*self.pose_setpoint(action, state), K, critical_damping(K))
 
     def control(self, setpoint: tuple[np.ndarray, ...], state: RobotState) -> np.ndarray:
