@@ -1,4 +1,5 @@
-"""make_env: any task with any controller, as a TorchRL TransformedEnv."""
+"""make_env: any task with any controller, as a TorchRL TransformedEnv; the env a recipe
+trains on and the one a policy is evaluated in; the recipes' collectors."""
 
 from __future__ import annotations
 
@@ -56,7 +57,7 @@ def make_env(
     controller_settings: Mapping[str, Any] | None = None,
 ) -> TransformedEnv:
     """`TransformedEnv(<Task>Env(num_envs, **env_settings), <Controller>(**settings))`,
-    the controller first.
+    the controller first, `settings` its defaults updated with `controller_settings`.
 
     `algorithm` (a registered algorithm's name; default the first, PPO) selects the
     controller's defaults for its action family (the action bound, and for a squashed

@@ -11,8 +11,10 @@ all have.
 
 A checkpoint holds tensors and plain data only (dicts, lists, tuples, numbers, strings,
 None: numpy arrays are stored as tensors, TensorDicts as dicts) and is read with
-`torch.load(weights_only=True)`, so that reading one runs no code from it; one written
-before that is refused until `convert_checkpoints` rewrites it.
+`torch.load(weights_only=True)`, so that reading one runs no code from it; one holding
+numpy arrays or TensorDicts is refused until `tools.convert_checkpoints` rewrites it.
+A checkpoint without the worlds' physics state resumes them from fresh resets (the one
+other form read).
 
 A new run (neither `resume` nor `overwrite`) into a seed directory that already holds a
 run (its summary, episodes or checkpoints: `run_files`) is refused, so that nothing is
@@ -390,7 +392,7 @@ class EnvState:
         base = self.env.base_env
         base.set_rng_state(list(state["rng"]))
         self.env.transform.load_state_dict(state["transform"][0])
-        if self.collector is not None and "worlds" in state:  # older checkpoints: afresh
+        if self.collector is not None and "worlds" in state:  # else the worlds start afresh
             blocks = self._blocks(len(state["rng"]))
             for block, worlds in zip(blocks, state["worlds"], strict=True):
                 base.set_world_state(block, {key: value.numpy() for key, value in worlds.items()})
@@ -406,7 +408,7 @@ def _template(component: Any, saved: Any) -> Any:
     if isinstance(component, torch.optim.Optimizer):
         return optimizer_template(component, saved)
     template = component.state_dict()
-    if isinstance(component, EnvState):  # a checkpoint from before worlds were saved
+    if isinstance(component, EnvState):  # the parts the checkpoint holds (worlds or not)
         return {key: value for key, value in template.items() if key in saved}
     return template
 
