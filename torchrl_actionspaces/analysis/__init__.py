@@ -6,11 +6,11 @@
 - `curves`: the learning curves;
 - `aggregate`: across tasks: ordering, ranks, probability of improvement, profiles;
 - `report`: the command line, `python -m torchrl_actionspaces.analysis`, writing them all;
-- `ablation`, `beside`, `paper`, `exploration`: the ablation's table, a second study
-  beside the first, the paper's Table I beside both, what each cell's untrained agent
-  does;
-- `sac_checkpoints`: what a SAC peg-insertion run's policy, critic and replay buffer
-  were at each of its checkpoints.
+- `ablation`, `beside`, `paper`: the ablation's table, a second study beside the first,
+  the paper's Table I beside both;
+- `robustness`: the robustness study's tables from its evaluations.
 
-The library (envs, controllers, algorithms, recipes) imports nothing of it.
+It reads records and runs nothing: of the library it imports the records, the registry
+and a run's settings (`training.config`, `training.profiles`), of the studies their
+definitions (`torchrl_actionspaces.study`). The library imports nothing of it.
 """
