@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from torchrl_actionspaces.registry import TASKS
-from torchrl_actionspaces.robot import TOOL_SITES
+from torchrl_actionspaces.robot.arm import TOOL_SITES
 
 
 @pytest.mark.parametrize("task", sorted(TASKS))

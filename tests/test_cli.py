@@ -37,7 +37,11 @@ def cli_error(capsys, main, argv: list[str], prog: str = "ppo.py") -> str:
         ("sac", ["logger.backend=tensorboard"], "unknown logger.backend 'tensorboard'"),
         ("ppo", ["controller=hybrid"], "unknown controller 'hybrid'; valid controllers:"),
         ("ppo", ["task=stacking"], "unknown task 'stacking'; valid tasks:"),
-        ("ppo", ["controller_settings.gain=2"], "unknown setting(s) ['gain'] for task"),
+        (
+            "ppo",
+            ["controller_settings.gain=2"],
+            "unknown impedance controller setting(s) ['gain']; valid: ",
+        ),
         ("ppo", ["controller_settings.bound=[1, 2]"], "bound must be one number or 6 numbers"),
         ("ppo", ["controller_settings.bound=-1"], "bound must be positive and finite"),
         (
@@ -166,12 +170,16 @@ def test_analysis_reports_a_crash_as_a_crash(tmp_path, monkeypatch):
             "sac.py: error: total_frames must be positive, got -5",
         ),
         (
-            ["-m", "torchrl_actionspaces.sweep", "--dry-run", "--seeds", "0-x"],
-            'python -m torchrl_actionspaces.sweep: error: seeds must look like "0-4" or '
+            [str(SCRIPTS / "ppo.py"), "controller=inverse_dynamics", "controller_settings.kp=1.0"],
+            "ppo.py: error: inverse_dynamics controller setting 'kp' is now 'stiffness'",
+        ),
+        (
+            ["-m", "torchrl_actionspaces.study.sweep", "--dry-run", "--seeds", "0-x"],
+            'python -m torchrl_actionspaces.study.sweep: error: seeds must look like "0-4" or '
             "\"0,3,7\", got '0-x'",
         ),
         (
-            ["-m", "torchrl_actionspaces.sweep", "--jobs", "0", "--tasks", "hammer"],
+            ["-m", "torchrl_actionspaces.study.sweep", "--jobs", "0", "--tasks", "hammer"],
             "sweep.py: error: jobs must be positive, got 0",
         ),
         (

@@ -10,7 +10,7 @@ from torchrl.envs import TransformedEnv
 from torchrl_actionspaces import make_env
 from torchrl_actionspaces.envs import HammerEnv, PegInsertionEnv, PushingEnv
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.robot import NUM_JOINTS, TOOL_SITES
+from torchrl_actionspaces.robot.arm import NUM_JOINTS, TOOL_SITES
 from torchrl_actionspaces.transforms import InverseDynamicsController
 
 RNG = np.random.default_rng(0)
@@ -165,7 +165,7 @@ def test_observation_noise_has_its_std_and_leaves_the_worlds_alone():
 )
 def test_impossible_perturbations_are_refused(setting):
     with pytest.raises(InputError):
-        make_env("hammer", "impedance", num_envs=1, **setting)
+        make_env("hammer", "impedance", num_envs=1, env_settings=setting)
 
 
 def test_the_defaults_change_nothing():
@@ -183,7 +183,9 @@ def test_the_defaults_change_nothing():
 def peak_joint_speed(controller: str, **settings) -> float:
     """Peg insertion, 8 worlds: three policy steps of small seeded random actions, then
     seventeen holding the setpoint; the largest joint speed (rad/s) at the end."""
-    env = make_env("peg_insertion", controller, num_envs=8, seed=0, **settings)
+    env = make_env(
+        "peg_insertion", controller, num_envs=8, seed=0, env_settings=settings
+    )
     torch.manual_seed(0)
     td = env.reset()
     for t in range(20):

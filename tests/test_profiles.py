@@ -1,4 +1,4 @@
-"""The paper and released profiles (issue 12): what each resolves to, cell by cell, and
+"""The paper and released profiles: what each resolves to, cell by cell, and
 the physics of the released settings."""
 
 import inspect
@@ -10,21 +10,26 @@ import pytest
 import torch
 from plant import FreeSpacePlant
 
-from torchrl_actionspaces.config import load_config
 from torchrl_actionspaces.envs import HammerEnv, PegInsertionEnv, PushingEnv
 from torchrl_actionspaces.envs.peg_insertion import site_pose_ik
 from torchrl_actionspaces.envs.pushing import INITIAL_Q, PEG_DOWN
-from torchrl_actionspaces.make import make_env, make_training_env
-from torchrl_actionspaces.profiles import (
+from torchrl_actionspaces.recipes import RECIPES
+from torchrl_actionspaces.registry import CONTROLLERS, TASKS
+from torchrl_actionspaces.robot.arm import (
+    JOINT_LIMIT_RAD,
+    TORQUE_LIMIT_NM,
+    robot_model,
+    subtree_mass,
+)
+from torchrl_actionspaces.robot.rotations import mat_to_rotvec, rotvec_to_mat
+from torchrl_actionspaces.training.config import load_config
+from torchrl_actionspaces.training.make import make_env, make_training_env
+from torchrl_actionspaces.training.profiles import (
     CORRECTIONS,
     DIFFERENCES,
     difference_values,
     profile_overrides,
 )
-from torchrl_actionspaces.recipes import RECIPES
-from torchrl_actionspaces.registry import CONTROLLERS, TASKS
-from torchrl_actionspaces.robot import JOINT_LIMIT_RAD, TORQUE_LIMIT_NM, robot_model, subtree_mass
-from torchrl_actionspaces.rotations import mat_to_rotvec, rotvec_to_mat
 from torchrl_actionspaces.transforms import InverseDynamicsController, JointPDController
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -318,7 +323,9 @@ def _bound_pd(kd_from: str) -> JointPDController:
 
 def test_released_hammer_episode_is_31_policy_steps():
     """episode_substeps=310: done (truncated) after 31 policy steps, not before."""
-    env = make_env("hammer", "torque", episode_substeps=310, num_envs=2, seed=0)
+    env = make_env(
+        "hammer", "torque", env_settings={"episode_substeps": 310}, num_envs=2, seed=0
+    )
     rollout = env.rollout(40, policy=lambda td: td.set("action", torch.zeros(2, 7)))
     assert rollout.shape[-1] == 31
     done = rollout["next", "done"][..., 0]
@@ -366,7 +373,7 @@ def test_released_nail_limit_is_soft_and_its_friction_holds():
 def test_released_torque_limit_is_300_on_every_joint():
     """torque_limit_nm=300: 100 N m on joint 6 is applied unclipped (the iiwa's limit is
     40), and 400 N m is clipped to 300, by the env and the controller alike."""
-    env = make_env("hammer", "torque", torque_limit_nm=300.0, seed=0)
+    env = make_env("hammer", "torque", env_settings={"torque_limit_nm": 300.0}, seed=0)
     base, ctrl = env.base_env, env.transform
     env.reset()
     torque = np.zeros((1, 7))
@@ -464,7 +471,7 @@ def test_released_pushing_orientation_term_counts_the_turn_about_the_peg_axis():
 def test_profile_markdown_lists_each_cells_settings():
     """The printed list is profile_overrides per cell: released joint PD on hammering sets
     the unscaled Kd and the 31-step episode; the paper profile sets nothing anywhere."""
-    from torchrl_actionspaces.profiles import profile_markdown
+    from torchrl_actionspaces.training.profiles import profile_markdown
 
     text = profile_markdown("released", ["ppo"], ["hammer"], ["joint_pd", "torque"])
     joint_pd, torque = text.splitlines()[2:]

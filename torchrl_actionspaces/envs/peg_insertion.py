@@ -47,8 +47,8 @@ import numpy as np
 
 from torchrl_actionspaces.envs.base import ArmTaskEnv
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.robot import JOINT_LIMIT_RAD, NUM_JOINTS, robot_model, scene_model
-from torchrl_actionspaces.rotations import (
+from torchrl_actionspaces.robot.arm import JOINT_LIMIT_RAD, NUM_JOINTS, robot_model, scene_model
+from torchrl_actionspaces.robot.rotations import (
     log_relative,
     mat_to_quat,
     relative_rotvec,

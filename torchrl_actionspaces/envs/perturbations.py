@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 
 from torchrl_actionspaces.errors import InputError
-from torchrl_actionspaces.robot import NUM_JOINTS
+from torchrl_actionspaces.robot.arm import NUM_JOINTS
 
 
 def check_perturbations(
