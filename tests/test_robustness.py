@@ -352,3 +352,20 @@ def test_the_compensation_trade_puts_steps_beside_the_score_kept_and_recommends(
     grid = (out / "robustness_rigid_body_hammer.md").read_text().splitlines()[0]
     columns = "nominal | joint damping x2 | joint damping x0.5 | joint damping x0.75"
     assert grid == f"| hammer | {columns} |"
+
+
+def test_the_committed_compensation_tables_are_what_the_committed_records_give(
+    tmp_path, monkeypatch
+):
+    """compensation.md's command gives its committed tables byte for byte (the same set),
+    and the page shows every row of each."""
+    monkeypatch.chdir(Path(__file__).resolve().parents[1])
+    study = Path("docs/results/robustness")
+    written = analysis_compensation.write_results(study, tmp_path)
+    committed = study / "analysis" / "compensation"
+    assert sorted(p.name for p in written) == sorted(p.name for p in committed.glob("*.md"))
+    page = (study / "compensation.md").read_text()
+    for path in written:
+        text = path.read_text()
+        assert text == (committed / path.name).read_text()
+        assert all(line in page for line in text.splitlines() if line.startswith("|"))
