@@ -71,37 +71,47 @@ def steps_cells(folder: Path) -> dict[tuple[str, str], Cell]:
     return {(task, controller): cell for (_, task, controller), cell in table.cells.items()}
 
 
-def damping_scores(folders: list[Path], task: str) -> tuple[Relative, dict[str, tuple[int, int]]]:
-    """Score kept per (controller, perturbation) of `task` over the evaluations in
-    `folders` (each relative to its own nominal), and x0.5's unstable episodes per
-    controller: (unstable, evaluated)."""
-    kept: Relative = {}
-    unstable: dict[str, tuple[int, int]] = {}
-    for folder in folders:
-        if not folder.is_dir():
-            continue
-        entries = [e for e in read_evaluations(folder) if e["task"] == task]
-        kept |= {k: v for k, v in relative_scores(entries, task).items() if k[1] in DAMPINGS}
-        for entry in entries:
-            result = entry["perturbations"].get(DAMPINGS[0])
-            if result is not None:
-                count, total = unstable.get(entry["controller"], (0, 0))
-                unstable[entry["controller"]] = (
-                    count + result["unstable_episodes"],
-                    total + len(result["scores"]),
-                )
-    return kept, unstable
-
-
-def trade_rows(study: Path, task: str) -> list[Row]:
-    """The task's rows: each action space of the nominal runs with `full`, each of the
-    rigid-body runs after it with `rigid_body`."""
-    rows = []
+def load_study(study: Path) -> dict[str, tuple[dict[tuple[str, str], Cell], list[dict]]]:
+    """Each compensation present in `study`: its steps-to-criterion cells and every
+    evaluation entry of its actors, read once."""
+    loaded = {}
     for compensation, (runs, *evaluations) in COMPENSATIONS.items():
         if compensation != "full" and not (study / runs).is_dir():
             continue
-        cells = steps_cells(study / runs)
-        kept, unstable = damping_scores([study / e for e in evaluations], task)
+        entries = [
+            entry
+            for folder in evaluations
+            if (study / folder).is_dir()
+            for entry in read_evaluations(study / folder)
+        ]
+        loaded[compensation] = (steps_cells(study / runs), entries)
+    return loaded
+
+
+def damping_scores(entries: list[dict], task: str) -> tuple[Relative, dict[str, tuple[int, int]]]:
+    """Score kept per (controller, perturbation) of `task` over the evaluation `entries`
+    (each relative to its own nominal), and x0.5's unstable episodes per controller:
+    (unstable, evaluated)."""
+    entries = [e for e in entries if e["task"] == task]
+    kept = {k: v for k, v in relative_scores(entries, task).items() if k[1] in DAMPINGS}
+    unstable: dict[str, tuple[int, int]] = {}
+    for entry in entries:
+        result = entry["perturbations"].get(DAMPINGS[0])
+        if result is not None:
+            count, total = unstable.get(entry["controller"], (0, 0))
+            unstable[entry["controller"]] = (
+                count + result["unstable_episodes"],
+                total + len(result["scores"]),
+            )
+    return kept, unstable
+
+
+def trade_rows(loaded: dict[str, tuple[dict, list[dict]]], task: str) -> list[Row]:
+    """The task's rows: each action space of the nominal runs with `full`, each of the
+    rigid-body runs after it with `rigid_body` (`loaded`: `load_study`'s)."""
+    rows = []
+    for compensation, (cells, entries) in loaded.items():
+        kept, unstable = damping_scores(entries, task)
         for controller in CONTROLLERS:
             if (task, controller) in cells:
                 rows.append(
@@ -194,13 +204,14 @@ def write_results(study: Path, out: Path) -> list[Path]:
     """compensation_<task>.md for every task of the nominal runs, and
     robustness_rigid_body_<task>.md for every task the rigid-body actors were evaluated on."""
     out.mkdir(parents=True, exist_ok=True)
+    loaded = load_study(study)
     written = []
-    for task in sorted({task for task, _ in steps_cells(study / "nominal")}):
+    for task in sorted({task for task, _ in loaded["full"][0]}):
         path = out / f"compensation_{task}.md"
-        path.write_text(trade_markdown(trade_rows(study, task), task))
+        path.write_text(trade_markdown(trade_rows(loaded, task), task))
         written.append(path)
-    if (study / "evaluations_rigid_body").is_dir():
-        entries = read_evaluations(study / "evaluations_rigid_body")
+    if "rigid_body" in loaded:
+        entries = loaded["rigid_body"][1]
         for task in sorted({entry["task"] for entry in entries}):
             path = out / f"robustness_rigid_body_{task}.md"
             path.write_text(relative_markdown(relative_scores(entries, task), task))
