@@ -1,0 +1,92 @@
+"""A new learner's row beside the study's learners (`torchrl_actionspaces.analysis.learners`):
+the lead and the fastest action spaces against hand counts, the second study's cell in
+place of the first's, and the command's files and refusals."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from torchrl_actionspaces.analysis import learners
+
+CONTROLLERS = ("impedance", "inverse_dynamics", "joint_pd", "torque")
+
+
+def record(root: Path, cell: str, seed: int, budget: int, steps: int | None) -> None:
+    """A compact seed record: summary.json with its steps to criterion over 100 episodes."""
+    algorithm, task, controller = cell.split("/")
+    path = root / cell / f"seed{seed}"
+    path.mkdir(parents=True)
+    summary = {
+        "task": task, "controller": controller, "algorithm": algorithm, "seed": seed,
+        "frames": budget, "total_frames": budget, "complete": True,
+        "steps_to_criterion": steps, "window": 100, "criterion": 0.8,
+        "steps_to_criterion_by_window": {"100": steps},
+    }  # fmt: skip
+    (path / "summary.json").write_text(json.dumps(summary))
+
+
+def studies(tmp_path: Path) -> tuple[Path, Path, Path]:
+    """Hammering. The row (TD3, 250k): impedance at 10k-50k, inverse dynamics at
+    200k-240k, joint PD never, torque as impedance. The first study (PPO, 1M): impedance
+    at 100k, the others never; the second study has PPO's joint PD, at 300k."""
+    row, first, second = tmp_path / "row", tmp_path / "first", tmp_path / "second"
+    for seed in range(5):
+        fast = 10_000 * (seed + 1)
+        for controller, steps in zip(CONTROLLERS, (fast, 190_000 + fast, None, fast), strict=True):
+            record(row, f"td3/hammer/{controller}", seed, 250_000, steps)
+            record(first, f"ppo/hammer/{controller}", seed, 1_000_000,
+                   100_000 if controller == "impedance" else None)  # fmt: skip
+        record(second, "ppo/hammer/joint_pd", seed, 1_000_000, 300_000)
+    return row, first, second
+
+
+def test_the_lead_and_the_fastest_against_hand_counts(tmp_path):
+    """TD3's impedance against each other action space, over the 25 seed pairs: inverse
+    dynamics is slower in every pair (1), joint PD never reaches (1), torque has the same
+    five values (10 pairs faster, 5 tied: 12.5 / 25 = 0.5); the lead is their mean, 2.5 / 3.
+    Fastest or level: torque's interval is impedance's; inverse dynamics' (within
+    200k-240k) lies above impedance's (within 10k-50k). PPO: impedance at 100k is faster
+    than the second study's joint PD (300k) and the never-reaching others: lead 1."""
+    table, new, from_second = learners.learners_table(*studies(tmp_path), [0, 1, 2, 3, 4])
+    assert new == ["td3"] and table.algorithms == ["ppo", "td3"]
+    assert from_second == {("ppo", "hammer", "joint_pd")}
+    assert table.cells["ppo", "hammer", "joint_pd"].median == 300_000
+    point, (low, high) = learners.lead(table, "td3", "impedance", ["hammer"])
+    assert point == pytest.approx(2.5 / 3)
+    assert low <= point <= high
+    assert learners.lead(table, "ppo", "impedance", ["hammer"])[0] == 1.0
+    assert learners.fastest(table, "td3", "hammer") == ["impedance", "torque"]
+    assert learners.fastest(table, "ppo", "hammer") == ["impedance"]
+
+
+def test_the_command_writes_the_table_and_the_figures(tmp_path):
+    row, first, second = studies(tmp_path)
+    out = tmp_path / "out"
+    args = [str(row), "--first", str(first), "--second", str(second), "--out", str(out)]
+    assert learners.main(args) == 0
+    text = (out / "learners.md").read_text()
+    assert text.startswith("# TD3 beside the study's learners")
+    assert (
+        "| PPO, hammering | 0.10 [0.10, 0.10] 5/5 | * (0/5 within 1) | "
+        "0.30 [0.30, 0.30] 5/5† | * (0/5 within 1) | impedance |"
+    ) in text
+    assert "| TD3 | 0.83 [" in text and "Missing" not in text
+    assert (out / "learners.png").stat().st_size > 0 and (out / "learners.pdf").exists()
+
+
+def test_the_command_refuses_an_unknown_action_space_and_a_row_without_a_new_learner(
+    tmp_path, capsys
+):
+    row, first, second = studies(tmp_path)
+    common = ["--first", str(first), "--second", str(second), "--out", str(tmp_path / "o")]
+    with pytest.raises(SystemExit):
+        learners.main([str(row), *common, "--controller", "impedence"])
+    assert "unknown controller 'impedence'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        learners.main([str(first), *common])
+    assert "holds no learner that the first study does not" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(SystemExit):
+        learners.main([str(tmp_path / "empty"), *common])
+    assert "no runs under" in capsys.readouterr().err
