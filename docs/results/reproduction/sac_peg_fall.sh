@@ -4,6 +4,7 @@
 #   RUN=/work/runs/sac_peg_fall/run/seed0 ARCHIVE=/work/runs/sac_peg_fall/archive/seed0 \
 #       bash docs/results/reproduction/sac_peg_fall.sh measure
 #   ROOT=/work/runs/sac_peg_fall bash docs/results/reproduction/sac_peg_fall.sh sac_peg_bootstrap
+#   bash docs/results/reproduction/sac_peg_fall.sh holds
 #
 # measure: one row per checkpoint of the single-seed rerun (seed 0, the cell's settings,
 # every checkpoint kept in ARCHIVE by hard links, as the recipe keeps the last two),
@@ -22,6 +23,9 @@
 # it undecided on five seeds. Either way the row's steps to criterion over 100 and 500
 # episodes go beside the cell's; a correction for the other SAC peg cells would be a
 # row of its own.
+#
+# holds: the rule applied to the committed records, the cell's and the row's, written to
+# docs/results/reproduction/sac_peg_fall/holds.md.
 set -euo pipefail
 ROOT=${ROOT:-runs/sac_peg_fall}
 PUBLISH=${PUBLISH:-docs/results/reproduction/sac_peg_fall}
@@ -36,5 +40,10 @@ case "${1:-}" in
             --algorithms sac --tasks peg_insertion --controllers joint_pd \
             --total-frames sac=2000000 profile=reproduction timeout_terminal=false \
             logger.backend=csv ;;
-    *) echo "usage: $0 measure|sac_peg_bootstrap" >&2; exit 2 ;;
+    holds)
+        "$PY" -m torchrl_actionspaces.analysis.holds \
+            docs/results/reproduction/sac/peg_insertion/joint_pd \
+            "$PUBLISH/sac_peg_bootstrap/sac/peg_insertion/joint_pd" \
+            --floor 0.3 --out "$PUBLISH/holds.md" ;;
+    *) echo "usage: $0 measure|sac_peg_bootstrap|holds" >&2; exit 2 ;;
 esac
