@@ -2,28 +2,14 @@
 the lead and the fastest action spaces against hand counts, the second study's cell in
 place of the first's, and the command's files and refusals."""
 
-import json
 from pathlib import Path
 
 import pytest
+from test_paper import record
 
 from torchrl_actionspaces.analysis import learners
 
 CONTROLLERS = ("impedance", "inverse_dynamics", "joint_pd", "torque")
-
-
-def record(root: Path, cell: str, seed: int, budget: int, steps: int | None) -> None:
-    """A compact seed record: summary.json with its steps to criterion over 100 episodes."""
-    algorithm, task, controller = cell.split("/")
-    path = root / cell / f"seed{seed}"
-    path.mkdir(parents=True)
-    summary = {
-        "task": task, "controller": controller, "algorithm": algorithm, "seed": seed,
-        "frames": budget, "total_frames": budget, "complete": True,
-        "steps_to_criterion": steps, "window": 100, "criterion": 0.8,
-        "steps_to_criterion_by_window": {"100": steps},
-    }  # fmt: skip
-    (path / "summary.json").write_text(json.dumps(summary))
 
 
 def studies(tmp_path: Path) -> tuple[Path, Path, Path]:
