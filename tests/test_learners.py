@@ -76,3 +76,19 @@ def test_the_command_refuses_an_unknown_action_space_and_a_row_without_a_new_lea
     with pytest.raises(SystemExit):
         learners.main([str(tmp_path / "empty"), *common])
     assert "no runs under" in capsys.readouterr().err
+
+
+def test_the_committed_table_is_what_the_committed_records_give(tmp_path, monkeypatch):
+    """The learners page's command gives the committed learners.md byte for byte, and the
+    page shows the command and the figure."""
+    root = Path(__file__).resolve().parents[1]
+    monkeypatch.chdir(root)
+    out = tmp_path / "analysis"
+    row = "docs/results/learners/row"
+    args = [row, "--first", "docs/results/study", "--second", "docs/results/reproduction"]
+    assert learners.main([*args, "--out", str(out)]) == 0
+    committed = root / "docs" / "results" / "learners" / "analysis"
+    assert (out / "learners.md").read_text() == (committed / "learners.md").read_text()
+    page = (root / "docs" / "results" / "learners" / "README.md").read_text()
+    assert "python -m torchrl_actionspaces.analysis.learners docs/results/learners/row \\\n" in page
+    assert "](analysis/learners.png)" in page and (committed / "learners.pdf").exists()
