@@ -57,7 +57,13 @@ def test_the_command_writes_the_table_and_the_figures(tmp_path):
         "| PPO, hammering | 0.10 [0.10, 0.10] 5/5 | * (0/5 within 1) | "
         "0.30 [0.30, 0.30] 5/5† | * (0/5 within 1) | impedance |"
     ) in text
-    assert "| TD3 | 0.83 [" in text and "Missing" not in text
+    assert "| TD3 | 0.83 [" in text and "Not yet" not in text
+    summary = (out / "summary.md").read_text()
+    assert summary.startswith("|  | impedance | inverse dynamics | joint PD | torque | fastest")
+    assert "| TD3, hammering | 0.03 [" in summary
+    assert summary.splitlines()[2].endswith(" | * (0/5 within 0.25) | 0.03 [0.01, 0.05] 5/5 | "
+                                            "impedance; impedance, torque |")  # fmt: skip
+    assert "over hammering): TD3 0.83 [" in summary and "PPO 1.00 [1.00, 1.00]." in summary
     assert (out / "learners.png").stat().st_size > 0 and (out / "learners.pdf").exists()
 
 
@@ -88,7 +94,8 @@ def test_the_committed_table_is_what_the_committed_records_give(tmp_path, monkey
     args = [row, "--first", "docs/results/study", "--second", "docs/results/reproduction"]
     assert learners.main([*args, "--out", str(out)]) == 0
     committed = root / "docs" / "results" / "learners" / "analysis"
-    assert (out / "learners.md").read_text() == (committed / "learners.md").read_text()
+    for name in ("learners.md", "summary.md"):
+        assert (out / name).read_text() == (committed / name).read_text(), name
     page = (root / "docs" / "results" / "learners" / "README.md").read_text()
     assert "python -m torchrl_actionspaces.analysis.learners docs/results/learners/row \\\n" in page
     assert "](analysis/learners.png)" in page and (committed / "learners.pdf").exists()

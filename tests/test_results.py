@@ -50,8 +50,8 @@ def test_the_committed_tables_are_what_the_committed_runs_give(tmp_path, monkeyp
 
 
 def test_the_results_page_shows_the_committed_table_and_its_command():
-    """The page shows table.md and aggregate.md but aggregate.md's per-cell cost, which
-    it links to (docs/results/update_page.py)."""
+    """The page shows table.md and aggregate.md but aggregate.md's rank tables and per-cell
+    cost, which it links to, and the third learner's summary (docs/results/update_page.py)."""
     page = (RESULTS / "README.md").read_text()
     assert COMMAND in page and " ".join(EXPECTED[:2]) in page
     cost = "## Runs: cost and unstable episodes"
@@ -63,8 +63,19 @@ def test_the_results_page_shows_the_committed_table_and_its_command():
             for line in text.split(cost)[0].splitlines()
             if line.startswith("|") or line.startswith("- ")
         ]
-        missing = [row for row in rows if row not in page and not row.startswith("- missing")]
+        ranks = []
+        if name == "aggregate.md":  # each rank table: from its header to the blank line
+            tables = text.split(cost)[0].split("\n\n")
+            ranks = [r for t in tables if t.startswith("| controller |") for r in t.splitlines()]
+            assert len(ranks) == 12 and not any(row in page for row in ranks[2::6])
+        missing = [
+            row
+            for row in rows
+            if row not in page and not row.startswith("- missing") and row not in ranks
+        ]
         assert rows and not missing, missing[:3]
+    summary = (RESULTS / "learners" / "analysis" / "summary.md").read_text().strip()
+    assert f"<!-- learners -->\n{summary}\n<!-- /learners -->" in page
     for figure in ("curves.png", "curves.pdf", "profiles.png", "profiles.pdf"):
         assert (STUDY / "analysis" / figure).stat().st_size > 10_000, figure
 

@@ -9,9 +9,11 @@ the analysis over the committed runs (docs/results/study) into
 docs/results/study/analysis, writes the profile's settings (study/settings.md), and
 replaces what is between `<!-- name -->` and `<!-- /name -->` of docs/results/README.md with
 the generated file of that name (table.md, aggregate.md; headings one level down, the
-missing runs counted instead of listed, aggregate.md's per-cell cost a link; policies.md,
-from `docs/make_images.py --study`, when it is there). The hand-written text between the
-blocks stays as it is.
+missing runs counted instead of listed, aggregate.md's rank tables and per-cell cost a
+link; policies.md,
+from `docs/make_images.py --study`, when it is there; the third learner's summary from
+`analysis.learners`, which the learners page gives the command of). The hand-written
+text between the blocks stays as it is.
 """
 
 from __future__ import annotations
@@ -36,9 +38,26 @@ CONTROLLERS = ["impedance", "inverse_dynamics", "joint_pd", "torque"]
 # aggregate.md's last section (a row per cell) stays there; the page links to it
 COST = "## Runs: cost and unstable episodes"
 COST_LINK = (
-    "Per cell, the seeds, unstable episodes and wall time: "
+    "The ranks per task, and per cell the seeds, unstable episodes and wall time: "
     "[`study/analysis/aggregate.md`](study/analysis/aggregate.md#runs-cost-and-unstable-episodes)."
 )
+RANKS = "| controller |"  # aggregate.md's rank tables start so; the page leaves them out
+LEARNERS = RESULTS / "learners" / "analysis" / "summary.md"  # analysis.learners'
+
+
+def without_ranks(lines: list[str]) -> list[str]:
+    """aggregate.md's lines without its rank tables (each from its `RANKS` header to the
+    blank line after it, that blank line included)."""
+    out, skipping = [], False
+    for line in lines:
+        if line.startswith(RANKS):
+            skipping = True
+        elif skipping and not line.startswith("|"):
+            skipping = False
+            continue
+        if not skipping:
+            out.append(line)
+    return out
 EXPECTED = ["--algorithms", ",".join(ALGORITHMS), "--tasks", ",".join(TASKS)]
 EXPECTED += ["--controllers", ",".join(CONTROLLERS), "--seeds", "0-4"]
 
@@ -94,16 +113,21 @@ def main() -> None:
     settings = profiles.profile_markdown("released", ALGORITHMS, TASKS, CONTROLLERS)
     (STUDY / "settings.md").write_text(settings)
     page = (RESULTS / "README.md").read_text()
-    blocks = {"table.md": out, "aggregate.md": out, "policies.md": STUDY / "videos"}
-    for name, where in blocks.items():
-        if name == "policies.md" and not (where / name).exists():  # docs/make_images.py
+    blocks = {
+        "table.md": out / "table.md",
+        "aggregate.md": out / "aggregate.md",
+        "policies.md": STUDY / "videos" / "policies.md",
+        "learners": LEARNERS,
+    }
+    for name, path in blocks.items():
+        if name == "policies.md" and not path.exists():  # docs/make_images.py
             continue
-        body = (where / name).read_text().strip()
+        body = path.read_text().strip()
         if body.startswith("# "):  # without its title
             body = body.split("\n", 1)[1].strip()
         if COST in body:
             body = body[: body.index(COST)].strip() + "\n\n" + COST_LINK
-        lines = body.splitlines()
+        lines = without_ranks(body.splitlines())
         missing = [line for line in lines if line.startswith("- missing: ")]
         lines = [line for line in lines if line not in missing]
         if missing:  # listed in study/analysis/table.md; here only their number

@@ -1,7 +1,7 @@
 """A new learner's row of the comparison beside the study's learners: per task, each
 learner's steps to the criterion per action space, the action spaces fastest or level
 with the fastest, and one action space's lead; the learning curves side by side
-(learners.png, learners.pdf).
+(learners.png, learners.pdf); and a summary for the results page (summary.md).
 
     python -m torchrl_actionspaces.analysis.learners docs/results/learners/row \
         --first docs/results/study --second docs/results/reproduction \
@@ -43,6 +43,7 @@ from torchrl_actionspaces.registry import algorithm_label, controller_color, con
 
 WINDOW = 100
 FIGURE = "learners"
+SUMMARY = "summary.md"  # the results page's block
 
 
 def learners_table(
@@ -54,9 +55,11 @@ def learners_table(
     if not row_runs:
         raise InputError(f"no runs under {row}")
     controllers = list(registry.study_controllers())
-    tasks = [t for t in registry.task_order() if t in {r.task for r in row_runs}]
+    first_runs = find_runs([first], WINDOW)[0]
+    found = {r.task for r in first_runs} | {r.task for r in row_runs}
+    tasks = [t for t in registry.task_order() if t in found]
     row_table = make_table(row_runs, None, tasks, controllers, seeds)
-    first_table = make_table(find_runs([first], WINDOW)[0], None, tasks, controllers, seeds)
+    first_table = make_table(first_runs, None, tasks, controllers, seeds)
     study = first_table.algorithms
     second_table = make_table(find_runs([second], WINDOW)[0], study, tasks, controllers, seeds)
     new = [a for a in row_table.algorithms if a not in study]
@@ -94,6 +97,37 @@ def complete_tasks(table: Table, algorithm: str) -> list[str]:
         for t in table.tasks
         if all(table.cells[algorithm, t, c].values for c in table.controllers)
     ]
+
+
+def common_tasks(table: Table) -> list[str]:
+    """The tasks where every learner has runs in every action space: the lead's tasks."""
+    return [t for t in table.tasks if all(t in complete_tasks(table, a) for a in table.algorithms)]
+
+
+def lead_text(table: Table, algorithm: str, controller: str) -> str:
+    """ "0.83 [0.70, 0.93]": the lead over `common_tasks`; "-" without them."""
+    result = lead(table, algorithm, controller, common_tasks(table))
+    return "-" if result is None else f"{result[0]:.2f} [{result[1][0]:.2f}, {result[1][1]:.2f}]"
+
+
+def missing_text(table: Table) -> str:
+    """The row's cells not complete, by task: "hammering: impedance (2 of 5 seeds
+    missing), torque"; a cell without a seed named alone."""
+    missing: dict[tuple[str, str], int] = {}
+    for note in table.notes:
+        _, task, controller = note.split(": ", 1)[-1].rsplit("/seed", 1)[0].split("/")[-3:]
+        missing[task, controller] = missing.get((task, controller), 0) + 1
+    seeds = len(table.seeds)
+    parts = []
+    for task in table.tasks:
+        cells = [
+            controller_label(c) + ("" if n == seeds else f" ({n} of {seeds} seeds missing)")
+            for c in table.controllers
+            if (n := missing.get((task, c)))
+        ]
+        if cells:
+            parts.append(f"{registry.task_label(task)}: {', '.join(cells)}")
+    return "; ".join(parts)
 
 
 def lead(
@@ -155,26 +189,51 @@ def learners_markdown(
         "",
         f"The lead of {controller_label(controller)}: P(one of its runs needs fewer steps "
         "than a run of another action space), mean over the other three and the tasks "
-        "[95% stratified bootstrap]:",
+        "every learner has finished [95% stratified bootstrap]; per task:",
         "",
         "| learner | lead | " + " | ".join(map(registry.task_label, table.tasks)) + " |",
         "|" + "---|" * (len(table.tasks) + 2),
     ]
     for algorithm in table.algorithms:
         tasks = complete_tasks(table, algorithm)
-        overall = lead(table, algorithm, controller, tasks)
-        text = (
-            "-"
-            if overall is None
-            else f"{overall[0]:.2f} [{overall[1][0]:.2f}, {overall[1][1]:.2f}]"
-        )
         per_task = [
             f"{lead(table, algorithm, controller, [t])[0]:.2f}" if t in tasks else "-"
             for t in table.tasks
         ]
+        text = lead_text(table, algorithm, controller)
         lines.append(f"| {algorithm_label(algorithm)} | {text} | " + " | ".join(per_task) + " |")
     if table.notes:
-        lines += ["", "Missing or incomplete runs of the row: " + "; ".join(table.notes) + "."]
+        lines += ["", f"Not yet in the row: {missing_text(table)}."]
+    return "\n".join(lines) + "\n"
+
+
+def page_markdown(
+    table: Table, new: list[str], from_second: set[tuple[str, str, str]], controller: str
+) -> str:
+    """summary.md, for the results page: the new learners' rows, the action spaces fastest
+    or level for every learner per task, and each learner's lead."""
+    study = [a for a in table.algorithms if a not in new]
+    who = "; ".join(map(algorithm_label, table.algorithms))
+    header = ["", *(controller_label(c) for c in table.controllers), f"fastest or level ({who})"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for algorithm, task in itertools.product(new, table.tasks):
+        cells = [cell_text(table.cells[algorithm, task, c]) for c in table.controllers]
+        best = "; ".join(
+            ", ".join(map(controller_label, fastest(table, a, task))) or "none"
+            for a in table.algorithms
+        )
+        lines.append(f"| {row_label(algorithm, task)} | " + " | ".join(cells) + f" | {best} |")
+    tasks = ", ".join(map(registry.task_label, common_tasks(table))) or "no task yet"
+    leads = ", ".join(
+        f"{algorithm_label(a)} {lead_text(table, a, controller)}" for a in [*new, *study]
+    )
+    lines += [
+        "",
+        f"The lead of {controller_label(controller)} (P(one of its runs needs fewer steps than "
+        f"a run of another action space), over {tasks}): {leads}.",
+    ]
+    if table.notes:
+        lines.append(f"Not yet in the row: {missing_text(table)}.")
     return "\n".join(lines) + "\n"
 
 
@@ -242,9 +301,11 @@ def main(argv: list[str] | None = None) -> int:
     text = learners_markdown(table, new, from_second, args.controller)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / f"{FIGURE}.md").write_text(text)
+    (args.out / SUMMARY).write_text(page_markdown(table, new, from_second, args.controller))
     figures = plot_learners(table, args.out)
     print(text, end="")
-    print("wrote " + ", ".join(str(p) for p in [args.out / f"{FIGURE}.md", *figures]))
+    written = [args.out / f"{FIGURE}.md", args.out / SUMMARY, *figures]
+    print("wrote " + ", ".join(str(p) for p in written))
     return 0
 
 
