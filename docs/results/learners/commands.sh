@@ -3,6 +3,7 @@
 #
 #   ROOT=/work/runs/learners bash docs/results/learners/commands.sh pilot
 #   ROOT=/work/runs/learners bash docs/results/learners/commands.sh row
+#   bash docs/results/learners/commands.sh table
 #
 # The pilot (README.md, "The pilot, and the rule that picks the row's learner"):
 # hammering with impedance, profile=reproduction, seeds 0-2 in one process, 150k steps
@@ -15,6 +16,9 @@
 # x 4 action spaces, seeds 0-4 in one process per cell, profile=reproduction, 250k
 # steps per seed (40 core-hours over 60 runs at the pilot's 8.65 ms per step and seed),
 # each seed stopping at the criterion over 100 and 500 episodes.
+#
+# table: the row's committed cells beside PPO and SAC (analysis/learners.md, summary.md,
+# learners.png), and the results page's learners block pasted from summary.md.
 set -euo pipefail
 ROOT=${ROOT:-runs/learners}
 PUBLISH=${PUBLISH:-docs/results/learners}
@@ -33,4 +37,7 @@ case "${1:-pilot}" in
     crossq_256|pilot) pilot crossq_256 --algorithms crossq hidden=256 batch_size=256 ;;
     row) sweep --root "$ROOT/row" --publish "$PUBLISH/row" --seeds 0-4 --algorithms crossq \
         --tasks peg_insertion,hammer,pushing --total-frames 250000 hidden=64 batch_size=256 ;;
+    table) "$PY" -m torchrl_actionspaces.analysis.learners "$PUBLISH/row" --first docs/results/study \
+        --second docs/results/reproduction --out "$PUBLISH/analysis"
+        "$PY" docs/results/update_page.py ;;
 esac
