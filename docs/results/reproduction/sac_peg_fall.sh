@@ -8,7 +8,11 @@
 #
 # measure: one row per checkpoint of the single-seed rerun (seed 0, the cell's settings,
 # every checkpoint kept in ARCHIVE by hard links, as the recipe keeps the last two),
-# written to docs/results/reproduction/sac_peg_fall/.
+# written to docs/results/reproduction/sac_peg_fall/ (OUT: elsewhere; the row's seed 0:
+#   RUN=/work/runs/sac_peg_fall/sac_peg_bootstrap/sac/peg_insertion/joint_pd/seed0 \
+#   ARCHIVE=/work/runs/sac_peg_fall/archive_bootstrap/seed0 \
+#   OUT=docs/results/reproduction/sac_peg_fall/bootstrap_checkpoints \
+#       bash docs/results/reproduction/sac_peg_fall.sh measure).
 #
 # sac_peg_bootstrap and its rule, written before it ran: the cell (SAC, peg insertion,
 # joint PD, profile=reproduction, seeds 0-4 in one process, 2M steps each) with
@@ -33,7 +37,7 @@ PY=${PY:-python}
 case "${1:-}" in
     measure)
         nice -n 10 "$PY" -m torchrl_actionspaces.tools.sac_checkpoints "$RUN" "$ARCHIVE" \
-            --out "$PUBLISH" ;;
+            --out "${OUT:-$PUBLISH}" ;;
     sac_peg_bootstrap)
         nice -n 5 "$PY" -m torchrl_actionspaces.study.sweep --root "$ROOT/sac_peg_bootstrap" \
             --publish "$PUBLISH/sac_peg_bootstrap" --compact --jobs 1 --seeds 0-4 \
