@@ -2,6 +2,7 @@
 the lead and the fastest action spaces against hand counts, the second study's cell in
 place of the first's, and the command's files and refusals."""
 
+import json
 from pathlib import Path
 
 import pytest
@@ -65,6 +66,21 @@ def test_the_command_writes_the_table_and_the_figures(tmp_path):
                                             "impedance; impedance, torque |")  # fmt: skip
     assert "over hammering): TD3 0.83 [" in summary and "PPO 1.00 [1.00, 1.00]." in summary
     assert (out / "learners.png").stat().st_size > 0 and (out / "learners.pdf").exists()
+
+
+def test_the_cost_sums_each_cells_longest_seed(tmp_path):
+    """Seed s of a TD3 cell trained for 100 * (s + 1) s (stopping one by one, the last
+    seed's wall time covers the cell's processes): 500 s per cell, 4 cells, 2,000 s =
+    0.6 hours. A run without its wall time leaves the cost out."""
+    row, first, second = studies(tmp_path)
+    for path in row.rglob("summary.json"):
+        summary = json.loads(path.read_text())
+        path.write_text(json.dumps({**summary, "wall_time_s": 100.0 * (summary["seed"] + 1)}))
+    table, new, _ = learners.learners_table(row, first, second, [0, 1, 2, 3, 4])
+    assert learners.cost_text(table, "td3").startswith(
+        "TD3's cost: 0.6 hours of wall time over its 4 cells"
+    )
+    assert learners.cost_text(table, "ppo") is None
 
 
 def test_the_command_refuses_an_unknown_action_space_and_a_row_without_a_new_learner(

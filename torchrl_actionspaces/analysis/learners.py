@@ -19,6 +19,8 @@ over 100 episodes, a run short of the criterion +inf, each learner at its own bu
   spaces B and the tasks where the learner has every cell; its 95% interval a
   stratified percentile bootstrap (seeds resampled within each task x action space,
   `aggregate.PI_RESAMPLES` resamples), as `aggregate.probability_of_improvement`.
+- Cost of a new learner: the sum over its cells of the longest seed's wall time (its
+  summary's `wall_time_s`, which a resumed seed carries on), in hours.
 """
 
 from __future__ import annotations
@@ -130,6 +132,25 @@ def missing_text(table: Table) -> str:
     return "; ".join(parts)
 
 
+def cost_text(table: Table, algorithm: str) -> str | None:
+    """The learner's cost: the sum over its cells of the cell's longest seed wall time,
+    in hours (a cell's processes run one after another, one core each); None when a run
+    does not record its wall time."""
+    runs = [r for r in table.runs if r.algorithm == algorithm]
+    if not runs or any(r.wall_time_s is None for r in runs):
+        return None
+    longest: dict[tuple[str, str], float] = {}
+    for r in runs:
+        cell = r.task, r.controller
+        longest[cell] = max(longest.get(cell, 0.0), float(r.wall_time_s))
+    hours = sum(longest.values()) / 3600
+    return (
+        f"{algorithm_label(algorithm)}'s cost: {hours:.1f} hours of wall time over its "
+        f"{len(longest)} cells (per cell, its longest seed's: a cell's processes run one "
+        "after another on one core)."
+    )
+
+
 def lead(
     table: Table, algorithm: str, controller: str, tasks: list[str], *, seed: int = 0
 ) -> tuple[float, tuple[float, float]] | None:
@@ -202,6 +223,9 @@ def learners_markdown(
         ]
         text = lead_text(table, algorithm, controller)
         lines.append(f"| {algorithm_label(algorithm)} | {text} | " + " | ".join(per_task) + " |")
+    costs = [text for text in (cost_text(table, a) for a in new) if text]
+    if costs:
+        lines += ["", *costs]
     if table.notes:
         lines += ["", f"Not yet in the row: {missing_text(table)}."]
     return "\n".join(lines) + "\n"
