@@ -154,3 +154,17 @@ def test_the_repository_stays_under_64_mb():
     ).stdout
     size_mb = len(pack) / 1e6
     assert 0 < size_mb < 64, f"{size_mb:.1f} MB"
+
+
+@pytest.mark.parametrize("study", ["study", "reproduction"])
+def test_a_study_folder_holds_only_its_own_cells(study):
+    """The tables read a study's folder recursively (`results.find_runs`), and a
+    duplicate seed is resolved silently in favour of one of them: a labelled row
+    published inside a study's folder would stand in for the study's own cell. Every
+    run record under the folder sits at <algorithm>/<task>/<controller>/seed<N>."""
+    root = RESULTS / study
+    for name in ("summary.json", "episodes.csv", "episodes.npz", "episodes.csv.gz"):
+        for path in root.rglob(name):
+            algorithm, task, controller, seed = path.parent.relative_to(root).parts
+            assert registry.algorithm(algorithm) and registry.task(task)
+            assert registry.controller(controller) and seed.startswith("seed"), path

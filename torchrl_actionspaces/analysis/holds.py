@@ -4,8 +4,8 @@ whether that stays at or above a floor.
 
     python -m torchrl_actionspaces.analysis.holds \
         docs/results/reproduction/sac/peg_insertion/joint_pd \
-        docs/results/reproduction/sac_peg_fall/sac_peg_bootstrap/sac/peg_insertion/joint_pd \
-        --floor 0.3 --out docs/results/reproduction/sac_peg_fall/holds.md
+        docs/results/sac_peg_fall/sac_peg_bootstrap/sac/peg_insertion/joint_pd \
+        --floor 0.3 --out docs/results/sac_peg_fall/holds.md
 
 Read on the compact record's curve (`records.compact`: the rolling score at the last
 episode of every 10,000 steps, at each window's first crossing and at the last episode),

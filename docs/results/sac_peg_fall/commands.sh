@@ -1,18 +1,18 @@
 #!/usr/bin/env bash
-# SAC peg insertion with joint PD: reached and lost (sac_peg_fall.md).
+# SAC peg insertion with joint PD: reached and lost (README.md).
 #
 #   RUN=/work/runs/sac_peg_fall/run/seed0 ARCHIVE=/work/runs/sac_peg_fall/archive/seed0 \
-#       bash docs/results/reproduction/sac_peg_fall.sh measure
-#   ROOT=/work/runs/sac_peg_fall bash docs/results/reproduction/sac_peg_fall.sh sac_peg_bootstrap
-#   bash docs/results/reproduction/sac_peg_fall.sh holds
+#       bash docs/results/sac_peg_fall/commands.sh measure
+#   ROOT=/work/runs/sac_peg_fall bash docs/results/sac_peg_fall/commands.sh sac_peg_bootstrap
+#   bash docs/results/sac_peg_fall/commands.sh holds
 #
 # measure: one row per checkpoint of the single-seed rerun (seed 0, the cell's settings,
 # every checkpoint kept in ARCHIVE by hard links, as the recipe keeps the last two),
-# written to docs/results/reproduction/sac_peg_fall/ (OUT: elsewhere; the row's seed 0:
+# written to docs/results/sac_peg_fall/ (OUT: elsewhere; the row's seed 0:
 #   RUN=/work/runs/sac_peg_fall/sac_peg_bootstrap/sac/peg_insertion/joint_pd/seed0 \
 #   ARCHIVE=/work/runs/sac_peg_fall/archive_bootstrap/seed0 \
-#   OUT=docs/results/reproduction/sac_peg_fall/bootstrap_checkpoints \
-#       bash docs/results/reproduction/sac_peg_fall.sh measure).
+#   OUT=docs/results/sac_peg_fall/bootstrap_checkpoints \
+#       bash docs/results/sac_peg_fall/commands.sh measure).
 #
 # sac_peg_bootstrap and its rule, written before it ran: the cell (SAC, peg insertion,
 # joint PD, profile=reproduction, seeds 0-4 in one process, 2M steps each) with
@@ -29,10 +29,10 @@
 # row of its own.
 #
 # holds: the rule applied to the committed records, the cell's and the row's, written to
-# docs/results/reproduction/sac_peg_fall/holds.md.
+# docs/results/sac_peg_fall/holds.md.
 set -euo pipefail
 ROOT=${ROOT:-runs/sac_peg_fall}
-PUBLISH=${PUBLISH:-docs/results/reproduction/sac_peg_fall}
+PUBLISH=${PUBLISH:-docs/results/sac_peg_fall}
 PY=${PY:-python}
 case "${1:-}" in
     measure)
