@@ -11,7 +11,8 @@ Read on the compact record's curve (`records.compact`: the rolling score at the 
 episode of every 10,000 steps, at each window's first crossing and at the last episode),
 so a run with its episodes and its compact record read the same. A seed holds when it
 reached the criterion and its rolling score never falls below the floor after its first
-crossing, to the end of its run.
+crossing, to the end of its run. A run still going (no complete summary: a snapshot of
+a running seed) is read to its last episode: a fall is final, a hold only so far.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ class Hold:
     last: float  # the rolling score at the run's last episode
     frames: int
     holds: bool
+    complete: bool  # False: the run goes on, so a hold is a hold so far
 
 
 def curve(run: RunResult) -> tuple[np.ndarray, np.ndarray]:
@@ -62,7 +64,7 @@ def hold(run: RunResult, floor: float) -> Hold:
     crossed = np.flatnonzero(rolling >= run.criterion - 1e-12)
     last = float(rolling[-1]) if len(rolling) else float("nan")
     if not crossed.size:
-        return Hold(run.seed, None, None, None, last, run.frames, False)
+        return Hold(run.seed, None, None, None, last, run.frames, False, run.complete)
     after = rolling[crossed[0] :]
     low = int(np.argmin(after))
     return Hold(
@@ -73,6 +75,7 @@ def hold(run: RunResult, floor: float) -> Hold:
         last,
         run.frames,
         bool(after[low] >= floor),
+        run.complete,
     )
 
 
@@ -92,15 +95,22 @@ def holds_markdown(runs: dict[Path, list[RunResult]], floor: float) -> str:
         for h in held:
             crossing = "-" if h.crossing is None else f"{h.crossing:,}"
             lowest = "-" if h.lowest is None else f"{h.lowest:.2f} ({h.lowest_at:,})"
-            yes = "yes" if h.holds else "no"
+            yes = ("yes" if h.complete else "so far") if h.holds else "no"
             lines.append(
                 f"| {h.seed} | {crossing} | {lowest} | {h.last:.2f} ({h.frames:,}) | {yes} |"
             )
         count = sum(h.crossing is not None for h in held)
+        going = [h for h in held if not h.complete]
         lines += [
             "",
             f"{count} of {len(held)} seeds reached the criterion, "
-            f"{sum(h.holds for h in held)} held it.",
+            f"{sum(h.holds for h in held)} held it"
+            + (
+                f" ({len(going)} still running, read to their last episode: a fall is "
+                "final, a hold so far only)."
+                if going
+                else "."
+            ),
             "",
         ]
     return "\n".join(lines)
