@@ -41,6 +41,27 @@ def publish_seed(spec: RunSpec, seed: int, dest: Path, compact: bool = False) ->
     return target
 
 
+def snapshot_seed(spec: RunSpec, seed: int, dest: Path) -> Path | None:
+    """Copy what a seed still training has so far into `dest` (same layout as
+    `publish_seed`): its config.yaml and its episodes (as of its last checkpoint) as
+    episodes.npz, no summary, so the analysis reads it as running and the sweep does not
+    count it complete; publishing the seed when it completes replaces it. Returns the
+    directory, or None when the seed is complete or has no episodes yet."""
+    source = spec.run_dir(seed)
+    if seed_state(source, spec.total_frames) == "complete":
+        return None
+    if not (source / "episodes.csv").exists() or not (source / "config.yaml").exists():
+        return None
+    target = dest / spec.cell / f"seed{seed}"
+    if target.exists():
+        shutil.rmtree(target)
+    target.mkdir(parents=True)
+    for name in ("config.yaml", "episodes.csv"):
+        shutil.copy2(source / name, target / name)
+    pack_published(target)
+    return target
+
+
 def pack_published(seed_dir: Path) -> None:
     """Make a published seed directory small, in place: its episodes.csv (or the
     `FROZEN_SWEEP_EPISODES` the study's frozen sweep publishes) becomes episodes.npz

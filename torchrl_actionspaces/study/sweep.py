@@ -19,7 +19,9 @@ and SAC 500k steps, each seed stopping once it reaches the criterion
 checkpoints the others and exits (`exit_on_agent_stop=true`), and the sweep resumes
 them at once as a smaller process, so that stopped agents cost nothing.
 `--publish DIR` copies each seed that completes into DIR without its checkpoints
-(the committed tree, docs/results/study) and counts seeds complete there as complete.
+(the committed tree, docs/results/study) and counts seeds complete there as complete;
+with `--snapshot` it copies instead what each seed still training has so far, so that a
+long row's progress can be committed before the machine that runs it goes away.
 
 Launchers: `local` runs `--jobs` processes at a time; `slurm` submits one job array
 through submitit, each job requeued from its checkpoints when preempted or timed out;
@@ -37,6 +39,7 @@ from pathlib import Path
 from torchrl_actionspaces import registry
 from torchrl_actionspaces.cli import ArgumentParser, DefaultsHelpFormatter, run_cli
 from torchrl_actionspaces.errors import InputError
+from torchrl_actionspaces.records import episodes
 from torchrl_actionspaces.registry import ALGORITHMS
 from torchrl_actionspaces.study import CONTROLLER_ORDER, STUDY_PROFILE
 from torchrl_actionspaces.study.launchers import (
@@ -46,6 +49,7 @@ from torchrl_actionspaces.study.launchers import (
     slurm_executor,
 )
 from torchrl_actionspaces.study.plan import INTERRUPTED, pending, plan
+from torchrl_actionspaces.study.publish import snapshot_seed
 from torchrl_actionspaces.training.config import load_config, parse_frames, parse_list, parse_seeds
 
 
@@ -99,6 +103,12 @@ def main(argv: list[str] | None = None) -> int:
         help="publish compact records (summary, config, a thinned curve: a few KB per "
         "seed; the episodes stay under --root)",
     )
+    parser.add_argument(
+        "--snapshot",
+        action="store_true",
+        help="with --publish: copy what each seed still training has so far (config and "
+        "episodes, no summary) into DIR, launch nothing; the seed's own publish replaces it",
+    )
     parser.add_argument("--dry-run", action="store_true", help="only print the plan")
     parser.add_argument(
         "--write-commands", type=Path, metavar="FILE", help="write the commands, launch nothing"
@@ -144,7 +154,17 @@ def main(argv: list[str] | None = None) -> int:
         )
     except InputError as error:
         parser.error(str(error))
+    if args.snapshot and args.publish is None:
+        parser.error("--snapshot needs --publish DIR: where the seeds so far are copied")
     todo = pending(specs)
+    if args.snapshot:
+        for spec in todo:
+            for seed in spec.seeds:
+                target = snapshot_seed(spec, seed, args.publish)
+                if target is not None:
+                    frames = int(episodes.read_episodes(target)[0][-1])
+                    print(f"snapshot {spec.cell}/seed{seed} at {frames} steps: {target}")
+        return 0
     if args.write_commands:
         lines = [shlex.join(spec.command(resume=None)) for spec in todo]
         args.write_commands.parent.mkdir(parents=True, exist_ok=True)

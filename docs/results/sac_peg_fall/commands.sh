@@ -4,6 +4,7 @@
 #   RUN=/work/runs/sac_peg_fall/run/seed0 ARCHIVE=/work/runs/sac_peg_fall/archive/seed0 \
 #       bash docs/results/sac_peg_fall/commands.sh measure
 #   ROOT=/work/runs/sac_peg_fall bash docs/results/sac_peg_fall/commands.sh sac_peg_bootstrap
+#   ROOT=/work/runs/sac_peg_fall bash docs/results/sac_peg_fall/commands.sh snapshot
 #   bash docs/results/sac_peg_fall/commands.sh holds
 #
 # measure: one row per checkpoint of the single-seed rerun (seed 0, the cell's settings,
@@ -28,6 +29,9 @@
 # episodes go beside the cell's; a correction for the other SAC peg cells would be a
 # row of its own.
 #
+# snapshot: the row's seeds as they stand (config and episodes, no summary) into the
+# row's folder, while it runs; each seed's publish replaces its snapshot.
+#
 # holds: the rule applied to the committed records, the cell's and the row's, written to
 # docs/results/sac_peg_fall/holds.md.
 set -euo pipefail
@@ -44,10 +48,15 @@ case "${1:-}" in
             --algorithms sac --tasks peg_insertion --controllers joint_pd \
             --total-frames sac=2000000 profile=reproduction timeout_terminal=false \
             logger.backend=csv ;;
+    snapshot)  # the row's seeds so far, while it runs (its publish replaces them)
+        "$PY" -m torchrl_actionspaces.study.sweep --root "$ROOT/sac_peg_bootstrap" \
+            --publish "$PUBLISH/sac_peg_bootstrap" --snapshot --seeds 0-4 \
+            --algorithms sac --tasks peg_insertion --controllers joint_pd \
+            --total-frames sac=2000000 profile=reproduction timeout_terminal=false ;;
     holds)
         "$PY" -m torchrl_actionspaces.analysis.holds \
             docs/results/reproduction/sac/peg_insertion/joint_pd \
             "$PUBLISH/sac_peg_bootstrap/sac/peg_insertion/joint_pd" \
             --floor 0.3 --out "$PUBLISH/holds.md" ;;
-    *) echo "usage: $0 measure|sac_peg_bootstrap|holds" >&2; exit 2 ;;
+    *) echo "usage: $0 measure|sac_peg_bootstrap|snapshot|holds" >&2; exit 2 ;;
 esac
