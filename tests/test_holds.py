@@ -85,17 +85,23 @@ def test_the_command_refuses_a_folder_without_runs(tmp_path, capsys):
 
 def test_a_running_seed_holds_so_far_and_its_fall_is_final(tmp_path):
     """A snapshot of a running row (config and episodes, no summary): seed 0 has crossed
-    and not fallen, seed 1 has fallen to 0.1. Seed 0's hold is "so far"; seed 1's "no"
-    stands whatever follows; the count says the runs go on."""
+    and not fallen, seed 1 has fallen to 0.1, seed 2 has not crossed. Seed 0's hold is
+    "so far"; seed 1's "no" stands whatever follows; seed 2 has "not yet" crossed; the
+    count says the runs go on."""
     cell = tmp_path / "cell"
-    for seed, end in ((0, 0.9), (1, 0.1)):
-        path = seed_dir(cell, seed, phases((1000, 0.0), (2000, 0.9), (1000, end)))
+    for seed, scores in (
+        (0, phases((1000, 0.0), (2000, 0.9), (1000, 0.9))),
+        (1, phases((1000, 0.0), (2000, 0.9), (1000, 0.1))),
+        (2, phases((4000, 0.5))),
+    ):
+        path = seed_dir(cell, seed, scores)
         summary = json.loads((path / "summary.json").read_text())
         (path / "summary.json").unlink()
         keys = ("task", "controller", "algorithm", "seed", "total_frames", "criterion")
         (path / "config.yaml").write_text("".join(f"{k}: {summary[k]}\n" for k in keys))
-    runs = [load_run(cell / f"seed{s}", 100) for s in range(2)]
+    runs = [load_run(cell / f"seed{s}", 100) for s in range(3)]
     assert not any(run.complete for run in runs)
     text = holds.holds_markdown({cell: runs}, 0.3)
-    assert "| so far |" in text and "| no |" in text and "| yes |" not in text
-    assert "2 of 2 seeds reached the criterion, 1 held it (2 still running" in text
+    rows = [line for line in text.splitlines() if line.startswith("| ")][1:]
+    assert [row.split(" | ")[-1].removesuffix(" |") for row in rows] == ["so far", "no", "not yet"]
+    assert "2 of 3 seeds reached the criterion, 1 held it (3 still running" in text

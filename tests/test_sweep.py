@@ -601,30 +601,40 @@ def test_a_bad_sweep_argument_is_one_error_line(capsys, argv, message):
 
 
 def test_a_snapshot_copies_a_running_seed_so_far_and_its_publish_replaces_it(tmp_path, capsys):
-    """Seed 0 is training (its config and the episodes of its last checkpoint, no
-    summary), seed 1 has not started: --snapshot copies seed 0's config and episodes
-    (as episodes.npz), launches nothing, and the copy reads as a run still going that the
+    """Seed 0 is training (its lock held, its config and the episodes of its last
+    checkpoint, no summary), seed 1 has not started, seed 2 is complete in the publish
+    tree: --snapshot copies seed 0's config and episodes (as episodes.npz), leaves seed
+    2's record alone, launches nothing, and the copy reads as a run still going that the
     sweep does not count complete; the seed's publish, once complete, replaces it."""
     root, published = tmp_path / "root", tmp_path / "published"
-    (spec,) = specs_for(root, [0, 1], 1000)
+    (spec,) = plan.plan(root, ["hammer"], ["torque"], ["ppo"], [0, 1, 2], {"ppo": 1000},
+                        TINY, published)  # fmt: skip
     running = spec.run_dir(0)
     running.mkdir(parents=True)
+    lock = lock_run_dir(running)
+    done = published / spec.cell / "seed2"
+    done.mkdir(parents=True)
+    summary = {"complete": True, "stop_reason": "budget", "total_frames": 1000, "frames": 1000}
+    (done / "summary.json").write_text(json.dumps(summary))
     (running / "config.yaml").write_text(
         "task: hammer\ncontroller: torque\nalgorithm: ppo\nseed: 0\ntotal_frames: 1000\n"
     )
     (running / "episodes.csv").write_text("end_step,score,return\n100,0.5,-1.0\n200,0.25,-2.0\n")
     args = ["--root", str(root), "--publish", str(published), "--tasks", "hammer",
-            "--controllers", "torque", "--algorithms", "ppo", "--seeds", "0-1",
+            "--controllers", "torque", "--algorithms", "ppo", "--seeds", "0-2",
             "--frames", "1000", "--snapshot", *TINY]  # fmt: skip
     assert sweep.main(args) == 0
+    out = capsys.readouterr().out
     target = published / "ppo" / "hammer" / "torque" / "seed0"
-    assert f"snapshot ppo/hammer/torque/seed0 at 200 steps: {target}" in capsys.readouterr().out
+    assert f"snapshot ppo/hammer/torque/seed0 at 200 steps: {target}" in out
+    assert "1 seeds copied so far" in out
     assert sorted(p.name for p in target.iterdir()) == ["config.yaml", "episodes.npz"]
     assert not (published / "ppo" / "hammer" / "torque" / "seed1").exists()
-    (run,) = find_runs([published])[0]
+    assert sorted(p.name for p in done.iterdir()) == ["summary.json"]
+    run = next(r for r in find_runs([published])[0] if r.seed == 0)
     assert not run.complete and run.frames == 200 and list(run.scores) == [0.5, 0.25]
-    assert spec.state() != "complete" and not list(root.rglob("*.log"))
-    summary = {"complete": True, "stop_reason": "budget", "total_frames": 1000, "frames": 1000}
+    assert spec.seed_state(0) != "complete" and not list(root.rglob("*.log"))
+    lock.close()
     (running / "summary.json").write_text(json.dumps(summary))
     assert publish.publish_seed(spec, 0, published) == target
     assert sorted(p.name for p in target.iterdir()) == [

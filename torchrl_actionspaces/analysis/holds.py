@@ -12,7 +12,8 @@ episode of every 10,000 steps, at each window's first crossing and at the last e
 so a run with its episodes and its compact record read the same. A seed holds when it
 reached the criterion and its rolling score never falls below the floor after its first
 crossing, to the end of its run. A run still going (no complete summary: a snapshot of
-a running seed) is read to its last episode: a fall is final, a hold only so far.
+a running seed) is read to its last episode: a fall is final, a hold or a crossing not
+yet made only so far.
 """
 
 from __future__ import annotations
@@ -95,7 +96,10 @@ def holds_markdown(runs: dict[Path, list[RunResult]], floor: float) -> str:
         for h in held:
             crossing = "-" if h.crossing is None else f"{h.crossing:,}"
             lowest = "-" if h.lowest is None else f"{h.lowest:.2f} ({h.lowest_at:,})"
-            yes = ("yes" if h.complete else "so far") if h.holds else "no"
+            if h.holds:
+                yes = "yes" if h.complete else "so far"
+            else:  # a fall is final; a running seed that has not crossed may yet
+                yes = "not yet" if h.crossing is None and not h.complete else "no"
             lines.append(
                 f"| {h.seed} | {crossing} | {lowest} | {h.last:.2f} ({h.frames:,}) | {yes} |"
             )
@@ -107,7 +111,7 @@ def holds_markdown(runs: dict[Path, list[RunResult]], floor: float) -> str:
             f"{sum(h.holds for h in held)} held it"
             + (
                 f" ({len(going)} still running, read to their last episode: a fall is "
-                "final, a hold so far only)."
+                "final, a crossing or a hold so far only)."
                 if going
                 else "."
             ),

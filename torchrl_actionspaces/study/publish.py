@@ -46,13 +46,15 @@ def snapshot_seed(spec: RunSpec, seed: int, dest: Path) -> Path | None:
     `publish_seed`): its config.yaml and its episodes (as of its last checkpoint) as
     episodes.npz, no summary, so the analysis reads it as running and the sweep does not
     count it complete; publishing the seed when it completes replaces it. Returns the
-    directory, or None when the seed is complete or has no episodes yet."""
-    source = spec.run_dir(seed)
-    if seed_state(source, spec.total_frames) == "complete":
+    directory, or None when the seed is complete (here or in `dest`) or has no episodes
+    yet."""
+    source, target = spec.run_dir(seed), dest / spec.cell / f"seed{seed}"
+    if "complete" in (seed_state(s, spec.total_frames) for s in (source, target)):
         return None
-    if not (source / "episodes.csv").exists() or not (source / "config.yaml").exists():
+    if not (source / "config.yaml").exists() or not (source / "episodes.csv").exists():
         return None
-    target = dest / spec.cell / f"seed{seed}"
+    if not len(episodes.parse_csv((source / "episodes.csv").read_text())["end_step"]):
+        return None
     if target.exists():
         shutil.rmtree(target)
     target.mkdir(parents=True)

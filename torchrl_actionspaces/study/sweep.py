@@ -154,17 +154,24 @@ def main(argv: list[str] | None = None) -> int:
         )
     except InputError as error:
         parser.error(str(error))
-    if args.snapshot and args.publish is None:
-        parser.error("--snapshot needs --publish DIR: where the seeds so far are copied")
-    todo = pending(specs)
     if args.snapshot:
-        for spec in todo:
+        if args.publish is None:
+            parser.error("--snapshot needs --publish DIR: where the seeds so far are copied")
+        if args.dry_run or args.write_commands:
+            parser.error("--snapshot launches nothing: drop --dry-run and --write-commands")
+        copied = 0
+        for spec in specs:  # a seed being trained holds its lock: it is the one to copy
             for seed in spec.seeds:
+                if spec.seed_state(seed) == "complete":
+                    continue
                 target = snapshot_seed(spec, seed, args.publish)
                 if target is not None:
                     frames = int(episodes.read_episodes(target)[0][-1])
                     print(f"snapshot {spec.cell}/seed{seed} at {frames} steps: {target}")
+                    copied += 1
+        print(f"{copied} seeds copied so far into {args.publish}")
         return 0
+    todo = pending(specs)
     if args.write_commands:
         lines = [shlex.join(spec.command(resume=None)) for spec in todo]
         args.write_commands.parent.mkdir(parents=True, exist_ok=True)
