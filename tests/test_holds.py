@@ -105,3 +105,18 @@ def test_a_running_seed_holds_so_far_and_its_fall_is_final(tmp_path):
     rows = [line for line in text.splitlines() if line.startswith("| ")][1:]
     assert [row.split(" | ")[-1].removesuffix(" |") for row in rows] == ["so far", "no", "not yet"]
     assert "2 of 3 seeds reached the criterion, 1 held it (3 still running" in text
+
+
+def test_the_committed_holds_are_what_the_committed_records_give(tmp_path, monkeypatch):
+    """docs/results/sac_peg_fall/holds.md, byte for byte, from the cell's and the row's
+    committed records (the command in sac_peg_fall/commands.sh)."""
+    root = Path(__file__).resolve().parents[1]
+    monkeypatch.chdir(root)
+    committed = root / "docs" / "results" / "sac_peg_fall" / "holds.md"
+    out = tmp_path / "holds.md"
+    holds.main([
+        "docs/results/reproduction/sac/peg_insertion/joint_pd",
+        "docs/results/sac_peg_fall/sac_peg_bootstrap/sac/peg_insertion/joint_pd",
+        "--floor", "0.3", "--out", str(out),
+    ])  # fmt: skip
+    assert out.read_text() == committed.read_text()
