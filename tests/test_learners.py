@@ -78,7 +78,7 @@ def test_the_cost_sums_each_cells_longest_seed(tmp_path):
         path.write_text(json.dumps({**summary, "wall_time_s": 100.0 * (summary["seed"] + 1)}))
     table, new, _ = learners.learners_table(row, first, second, [0, 1, 2, 3, 4])
     assert learners.cost_text(table, "td3").startswith(
-        "TD3's cost: 0.6 hours of wall time over its 4 cells"
+        "TD3's cost: 0.6 core-hours over its 4 cells"
     )
     assert learners.cost_text(table, "ppo") is None
 

@@ -134,7 +134,7 @@ def missing_text(table: Table) -> str:
 
 def cost_text(table: Table, algorithm: str) -> str | None:
     """The learner's cost: the sum over its cells of the cell's longest seed wall time,
-    in hours (a cell's processes run one after another, one core each); None when a run
+    in core-hours (a cell's processes run one after another, one core each); None when a run
     does not record its wall time."""
     runs = [r for r in table.runs if r.algorithm == algorithm]
     if not runs or any(r.wall_time_s is None for r in runs):
@@ -145,9 +145,9 @@ def cost_text(table: Table, algorithm: str) -> str | None:
         longest[cell] = max(longest.get(cell, 0.0), float(r.wall_time_s))
     hours = sum(longest.values()) / 3600
     return (
-        f"{algorithm_label(algorithm)}'s cost: {hours:.1f} hours of wall time over its "
-        f"{len(longest)} cells (per cell, its longest seed's: a cell's processes run one "
-        "after another on one core)."
+        f"{algorithm_label(algorithm)}'s cost: {hours:.1f} core-hours over its "
+        f"{len(longest)} cells (per cell, its longest seed's wall time: a cell's processes "
+        "run one after another, each on one core)."
     )
 
 
