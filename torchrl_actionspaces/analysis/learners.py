@@ -20,7 +20,7 @@ over 100 episodes, a run short of the criterion +inf, each learner at its own bu
   stratified percentile bootstrap (seeds resampled within each task x action space,
   `aggregate.PI_RESAMPLES` resamples), as `aggregate.probability_of_improvement`.
 - Cost of a new learner: the sum over its cells of the longest seed's wall time (its
-  summary's `wall_time_s`, which a resumed seed carries on), in hours.
+  summary's `wall_time_s`, which a resumed seed carries on), in core-hours.
 """
 
 from __future__ import annotations
