@@ -161,9 +161,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error("--snapshot launches nothing: drop --dry-run and --write-commands")
         copied = 0
         for spec in specs:  # a seed being trained holds its lock: it is the one to copy
-            for seed in spec.seeds:
-                if spec.seed_state(seed) == "complete":
-                    continue
+            for seed in spec.seeds:  # complete seeds, here or published, are left alone
                 target = snapshot_seed(spec, seed, args.publish)
                 if target is not None:
                     frames = int(episodes.read_episodes(target)[0][-1])
